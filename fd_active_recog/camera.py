@@ -1,0 +1,141 @@
+"""Pinhole camera intrinsics, read from ROS camera_info YAML (camera_calibration_parsers format)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+import yaml
+
+from .errors import CameraInfoError
+
+SUPPORTED_DISTORTION = ("plumb_bob", "rational_polynomial", "none", "")
+
+
+@dataclass(frozen=True)
+class CameraIntrinsics:
+    """Image size, focal lengths and principal point (pixels), and lens distortion."""
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    distortion_model: str = "plumb_bob"
+    distortion: tuple[float, ...] = field(default_factory=tuple)
+
+    def __post_init__(self) -> None:
+        if self.width <= 0 or self.height <= 0:
+            raise CameraInfoError(f"image size must be positive, got {self.width}x{self.height}")
+        if not (self.fx > 0 and self.fy > 0 and np.isfinite([self.fx, self.fy, self.cx, self.cy]).all()):
+            raise CameraInfoError(f"focal lengths must be positive and finite, got fx={self.fx} fy={self.fy}")
+        if self.distortion_model not in SUPPORTED_DISTORTION:
+            raise CameraInfoError(
+                f"distortion model {self.distortion_model!r} is not supported (use one of plumb_bob, "
+                "rational_polynomial or none)"
+            )
+
+    @property
+    def K(self) -> np.ndarray:
+        """3x3 camera matrix."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def has_distortion(self) -> bool:
+        """True when any distortion coefficient is non-zero."""
+        return any(abs(c) > 0 for c in self.distortion)
+
+    def normalize(self, points_px: np.ndarray) -> np.ndarray:
+        """Undistorted normalised image coordinates (x/z, y/z) of (n, 2) pixel points."""
+        pts = np.asarray(points_px, dtype=np.float64)
+        if self.has_distortion:
+            und = cv2.undistortPoints(pts.reshape(-1, 1, 2), self.K, np.asarray(self.distortion))
+            return und.reshape(-1, 2)
+        return np.column_stack([(pts[:, 0] - self.cx) / self.fx, (pts[:, 1] - self.cy) / self.fy])
+
+    def project(self, points_cam: np.ndarray) -> np.ndarray:
+        """Pixel coordinates of (n, 3) points in the optical frame (no distortion)."""
+        p = np.asarray(points_cam, dtype=np.float64)
+        z = p[:, 2]
+        return np.column_stack([self.fx * p[:, 0] / z + self.cx, self.fy * p[:, 1] / z + self.cy])
+
+    def to_dict(self) -> dict:
+        """ROS camera_info YAML structure."""
+        return {
+            "image_width": self.width,
+            "image_height": self.height,
+            "camera_name": "camera",
+            "camera_matrix": {"rows": 3, "cols": 3, "data": self.K.ravel().tolist()},
+            "distortion_model": self.distortion_model or "plumb_bob",
+            "distortion_coefficients": {
+                "rows": 1,
+                "cols": len(self.distortion) or 5,
+                "data": list(self.distortion) or [0.0] * 5,
+            },
+            "rectification_matrix": {"rows": 3, "cols": 3, "data": np.eye(3).ravel().tolist()},
+            "projection_matrix": {
+                "rows": 3,
+                "cols": 4,
+                "data": np.hstack([self.K, np.zeros((3, 1))]).ravel().tolist(),
+            },
+        }
+
+    def save_yaml(self, path: str | Path) -> None:
+        """Write a ROS camera_info YAML file."""
+        Path(path).write_text(yaml.safe_dump(self.to_dict(), sort_keys=False))
+
+
+def _matrix(doc: dict, key: str, rows: int, cols: int) -> np.ndarray:
+    try:
+        data = doc[key]["data"] if isinstance(doc[key], dict) else doc[key]
+        return np.asarray(data, dtype=float).reshape(rows, cols)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CameraInfoError(f"camera_info: '{key}' must hold {rows}x{cols} numbers ({exc})") from None
+
+
+def intrinsics_from_dict(doc: dict) -> CameraIntrinsics:
+    """Intrinsics from a parsed camera_info document (ROS YAML keys, or sensor_msgs field names)."""
+    if not isinstance(doc, dict):
+        raise CameraInfoError("camera_info must be a YAML mapping")
+    width = doc.get("image_width", doc.get("width"))
+    height = doc.get("image_height", doc.get("height"))
+    if width is None or height is None:
+        raise CameraInfoError("camera_info lacks image_width/image_height")
+    K = _matrix(doc, "camera_matrix" if "camera_matrix" in doc else "k", 3, 3)
+    dist_doc = doc.get("distortion_coefficients", doc.get("d", []))
+    dist = dist_doc.get("data", []) if isinstance(dist_doc, dict) else dist_doc
+    model = doc.get("distortion_model", "plumb_bob") or "plumb_bob"
+    try:
+        return CameraIntrinsics(
+            width=int(width),
+            height=int(height),
+            fx=float(K[0, 0]),
+            fy=float(K[1, 1]),
+            cx=float(K[0, 2]),
+            cy=float(K[1, 2]),
+            distortion_model=str(model),
+            distortion=tuple(float(c) for c in (dist or [])),
+        )
+    except (TypeError, ValueError) as exc:
+        raise CameraInfoError(f"camera_info: {exc}") from None
+
+
+def load_camera_info(path: str | Path) -> CameraIntrinsics:
+    """Read a ROS camera_info YAML file."""
+    p = Path(path)
+    if not p.is_file():
+        raise CameraInfoError(f"camera_info file not found: {p}")
+    try:
+        doc = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as exc:
+        raise CameraInfoError(f"camera_info {p} is not valid YAML: {exc}") from None
+    return intrinsics_from_dict(doc)
+
+
+def intrinsics_for_fov(width: int, height: int, hfov_deg: float) -> CameraIntrinsics:
+    """Ideal pinhole camera with a given horizontal field of view, principal point at the centre."""
+    f = (width / 2.0) / np.tan(np.radians(hfov_deg) / 2.0)
+    return CameraIntrinsics(width, height, f, f, (width - 1) / 2.0, (height - 1) / 2.0, "plumb_bob", (0.0,) * 5)

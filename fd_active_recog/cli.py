@@ -1,0 +1,295 @@
+"""`fd-active-recog`: build databases, recognise images, render test scenes, run the demo."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import yaml
+
+from .camera import CameraIntrinsics, intrinsics_for_fov, load_camera_info
+from .contour import validate_image
+from .database import BuildSettings, Database, build_database, load_database
+from .errors import ConfigError, FdError, ImageError
+from .models import ObjectModel, load_mesh_model, load_objects_config
+from .recognizer import RecognizerParams, SingleViewRecognizer
+from .viewsphere import view_sphere_for_count
+
+PACKAGE_ROOT = Path(__file__).resolve().parent.parent
+
+
+def default_config_path() -> Path:
+    """The bundled default objects: the checkout's config/, else the installed share folder."""
+    local = PACKAGE_ROOT / "config" / "objects.yaml"
+    if local.is_file():
+        return local
+    share = Path(sys.prefix) / "share" / "fd_active_recog" / "config" / "objects.yaml"
+    return share
+
+
+def cache_dir() -> Path:
+    """Where generated databases and demo outputs live (never inside the repository)."""
+    base = os.environ.get("FD_ACTIVE_RECOG_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "fd_active_recog"
+    )
+    return Path(base)
+
+
+def read_image(path: str | Path) -> np.ndarray:
+    """Read an image file (any OpenCV format, 8 or 16 bit) as an RGB or grey uint8 array."""
+    p = Path(path)
+    if not p.is_file():
+        raise ImageError(f"image not found: {p}")
+    img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise ImageError(f"cannot decode image {p} (not an image file, or corrupt)")
+    if img.ndim == 3 and img.shape[2] >= 3:
+        img = cv2.cvtColor(img[:, :, :3], cv2.COLOR_BGR2RGB)
+    return validate_image(img)
+
+
+def _settings_from(args: argparse.Namespace, defaults: dict) -> BuildSettings:
+    merged = {**defaults}
+    for key in ("chi", "clusters", "distance", "image_size", "n_samples", "seed"):
+        value = getattr(args, key, None)
+        if value is not None:
+            merged[key] = value
+    merged.pop("views", None)
+    try:
+        return BuildSettings(**merged)
+    except TypeError as exc:
+        raise ConfigError(f"unknown database setting: {exc}") from None
+
+
+def load_models(args: argparse.Namespace) -> tuple[list[ObjectModel], dict]:
+    """Models from --config or from mesh paths (metres, named by file stem)."""
+    if args.config and args.meshes:
+        raise ConfigError("give mesh files or --config, not both")
+    if args.config:
+        return load_objects_config(args.config)
+    if not args.meshes:
+        raise ConfigError("no meshes given (pass mesh files, or --config config/objects.yaml)")
+    models = [load_mesh_model(m) for m in args.meshes]
+    names = [m.name for m in models]
+    if len(set(names)) != len(names):
+        raise ConfigError(f"mesh file stems must be unique (they name the objects): {names}")
+    return models, {}
+
+
+def build_or_reuse(config: Path, out: Path, views: int | None = None, progress: bool = True) -> Database:
+    """Database of a config file, rebuilt only when the objects or settings changed."""
+    models, defaults = load_objects_config(config)
+    views = views or int(defaults.get("views", 320))
+    settings = _settings_from(argparse.Namespace(), defaults)
+    if out.is_file():
+        try:
+            db = load_database(out)
+            same = [o["mesh_hash"] for o in db.manifest["objects"]] == [m.mesh_hash for m in models]
+            if same and db.manifest["settings"] == settings.__dict__ and len(db.directions) == views:
+                return db
+        except FdError:
+            pass
+    db = build_database(models, view_sphere_for_count(views), settings, progress=progress)
+    db.save(out)
+    return db
+
+
+def cmd_build_db(args: argparse.Namespace) -> int:
+    """Build a database file from meshes."""
+    models, defaults = load_models(args)
+    views = args.views or int(defaults.get("views", 320))
+    sphere = view_sphere_for_count(views)
+    settings = _settings_from(args, defaults)
+    t0 = time.perf_counter()
+    db = build_database(models, sphere, settings, progress=not args.quiet)
+    db.save(args.out)
+    elapsed = time.perf_counter() - t0
+    summary = {
+        "database": str(args.out),
+        "objects": db.object_names,
+        "views_per_object": len(sphere),
+        "database_views": len(db.view_object),
+        "K": db.K,
+        "clusters": len(db.prototypes),
+        "seconds": round(elapsed, 3),
+        "seconds_per_object": round(elapsed / len(models), 3),
+    }
+    print(json.dumps(summary))
+    return 0
+
+
+def load_recognizer_params(path: str | None) -> RecognizerParams:
+    """Recognizer parameters from a YAML file (`recognizer:` block or a bare mapping)."""
+    if not path:
+        return RecognizerParams()
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"parameter file not found: {p}")
+    try:
+        doc = yaml.safe_load(p.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{p} is not valid YAML: {exc}") from None
+    return RecognizerParams.from_dict(doc.get("recognizer", doc))
+
+
+def cmd_recognize(args: argparse.Namespace) -> int:
+    """Recognise images: one JSON line per image."""
+    db = load_database(args.db)
+    camera = load_camera_info(args.camera_info)
+    params = load_recognizer_params(args.params)
+    if args.no_clusters:
+        params = RecognizerParams(**{**params.__dict__, "use_clusters": False})
+    if args.distance is not None and not args.distance > 0:
+        raise ConfigError(f"--distance must be positive, got {args.distance}")
+    recognizer = SingleViewRecognizer(db, params)
+    failures = 0
+    for path in args.images:
+        try:
+            image = read_image(path)
+            if image.shape[:2] != (camera.height, camera.width):
+                raise ImageError(
+                    f"{path}: image is {image.shape[1]}x{image.shape[0]} but camera_info says "
+                    f"{camera.width}x{camera.height}"
+                )
+            out = recognizer.recognize(image, camera, args.distance).to_json()
+        except ImageError as exc:
+            failures += 1
+            out = {"candidates": [], "objects": [], "ambiguous": False, "flags": {}, "error": str(exc)}
+        print(json.dumps({"image": str(path), **out}), flush=True)
+    return 1 if failures else 0
+
+
+def cmd_render_scenes(args: argparse.Namespace) -> int:
+    """Render test images of known objects in random poses, with ground truth."""
+    from .scenes import SceneRenderer, random_pose
+
+    models, _ = load_models(args)
+    camera = intrinsics_for_fov(args.width, args.height, args.hfov)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    camera.save_yaml(out / "camera_info.yaml")
+    rng = np.random.default_rng(args.seed)
+    renderer = SceneRenderer(camera)
+    truth = []
+    for i in range(args.count):
+        model = models[i % len(models)]
+        scene = renderer.render(model, random_pose(rng, camera), rng, noise_sigma=args.noise)
+        name = f"{i:04d}_{model.name}.png"
+        cv2.imwrite(str(out / name), cv2.cvtColor(scene.image, cv2.COLOR_RGB2BGR))
+        truth.append({"image": name, "object": model.name, "T_cam_obj": scene.T_cam_obj.tolist()})
+    (out / "ground_truth.json").write_text(json.dumps(truth, indent=1))
+    print(json.dumps({"out": str(out), "images": len(truth), "camera_info": str(out / "camera_info.yaml")}))
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """Main job on the bundled objects: build or reuse the database, recognise rendered scenes."""
+    from .scenes import SceneRenderer, random_pose
+
+    config = Path(args.config) if args.config else default_config_path()
+    db_path = cache_dir() / f"{config.stem}_{args.views}.npz"
+    print(f"database: {db_path}", file=sys.stderr)
+    db = build_or_reuse(config, db_path, args.views)
+    models, _ = load_objects_config(config)
+    camera: CameraIntrinsics = intrinsics_for_fov(640, 480, 60.0)
+    renderer = SceneRenderer(camera)
+    recognizer = SingleViewRecognizer(db)
+    rng = np.random.default_rng(args.seed)
+    right = 0
+    for i in range(args.count):
+        model = models[i % len(models)]
+        scene = renderer.render(model, random_pose(rng, camera), rng)
+        result = recognizer.recognize(scene.image, camera)
+        best = result.candidates[0].object if result.candidates else None
+        right += best == model.name
+        print(
+            json.dumps(
+                {
+                    "truth": model.name,
+                    "recognised": best,
+                    "correct": best == model.name,
+                    "candidate_objects": result.objects,
+                    "total_ms": result.timings_ms["total"],
+                }
+            ),
+            flush=True,
+        )
+    print(json.dumps({"images": args.count, "top1": right / max(args.count, 1), "database": str(db_path)}))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Argument parser of every sub-command."""
+    parser = argparse.ArgumentParser(
+        prog="fd-active-recog",
+        description="Recognise known 3D objects and their 6-DoF pose from camera silhouettes "
+        "(Fourier descriptors on a view-sphere database).",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    def add_model_args(p: argparse.ArgumentParser) -> None:
+        p.add_argument("meshes", nargs="*", metavar="MESH", help="mesh files in metres (OBJ, STL, PLY, OFF, DAE)")
+        p.add_argument("--config", help="objects YAML (e.g. config/objects.yaml) instead of mesh files")
+
+    b = sub.add_parser("build-db", help="render meshes from a view sphere into a database file")
+    add_model_args(b)
+    b.add_argument("--out", required=True, type=Path, help="database file to write (.npz)")
+    b.add_argument("--views", type=int, help="viewpoints per object: 80 or 320 (faces), 42, 162, 642 ... (default 320)")
+    b.add_argument("--chi", type=float, help="descriptor reduction threshold, render pixels (default 0.05)")
+    b.add_argument("--clusters", type=int, help="k-means clusters (default 50)")
+    b.add_argument("--distance", type=float, help="render distance in metres (default 0.5)")
+    b.add_argument("--image-size", type=int, help="render image size in pixels (default 400)")
+    b.add_argument("--n-samples", type=int, help="contour samples N, a power of two (default 512)")
+    b.add_argument("--seed", type=int, help="k-means seed (default 0)")
+    b.add_argument("--quiet", action="store_true", help="no progress bar")
+    b.set_defaults(func=cmd_build_db)
+
+    r = sub.add_parser("recognize", help="recognise objects in images; prints one JSON line per image")
+    r.add_argument("images", nargs="+", metavar="IMAGE")
+    r.add_argument("--db", required=True, help="database file from build-db")
+    r.add_argument("--camera-info", required=True, help="ROS camera_info YAML of the camera")
+    r.add_argument("--distance", type=float, help="camera to object-centre distance in metres: enables the size cue")
+    r.add_argument("--params", help="recognizer parameter YAML (see config/recognizer.yaml)")
+    r.add_argument("--no-clusters", action="store_true", help="match against the whole database")
+    r.set_defaults(func=cmd_recognize)
+
+    s = sub.add_parser("render-scenes", help="render test images of objects in random poses, with ground truth")
+    add_model_args(s)
+    s.add_argument("--out", required=True, help="output folder")
+    s.add_argument("--count", type=int, default=20)
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--width", type=int, default=640)
+    s.add_argument("--height", type=int, default=480)
+    s.add_argument("--hfov", type=float, default=60.0, help="horizontal field of view, degrees")
+    s.add_argument("--noise", type=float, default=3.0, help="sensor noise sigma, grey levels")
+    s.set_defaults(func=cmd_render_scenes)
+
+    d = sub.add_parser("demo", help="build or reuse the default database and recognise rendered scenes")
+    d.add_argument("--config", help="objects YAML (default: the bundled config/objects.yaml)")
+    d.add_argument("--views", type=int, default=320)
+    d.add_argument("--count", type=int, default=19)
+    d.add_argument("--seed", type=int, default=0)
+    d.set_defaults(func=cmd_demo)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: errors on bad input are one line on stderr and exit status 2."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except FdError as exc:
+        print(f"fd-active-recog: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,168 @@
+"""Silhouette contours: segmentation of a camera image, outer contour, arc-length resampling."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from .errors import ConfigError, ImageError
+
+DEFAULT_SAMPLES = 512
+
+
+@dataclass(frozen=True)
+class SegmentationParams:
+    """How the object is separated from the background.
+
+    `border`: the background colour is the median of the image border, the object is whatever
+    differs from it by more than an Otsu threshold on the colour distance (never below
+    `min_contrast`); works on dark or light, grey or coloured backgrounds. `otsu`: Otsu on grey,
+    object brighter than background unless `dark_object`. `fixed`: grey > `threshold`.
+    """
+
+    method: str = "border"
+    blur_sigma: float = 1.0
+    min_contrast: float = 20.0
+    threshold: float = 127.0
+    dark_object: bool = False
+    open_radius: int = 1
+    min_area_px: float = 400.0
+    border_margin_px: int = 1
+
+    def __post_init__(self) -> None:
+        if self.method not in ("border", "otsu", "fixed"):
+            raise ConfigError(f"segmentation method must be border, otsu or fixed, got {self.method!r}")
+        if self.blur_sigma < 0 or self.min_area_px < 0 or self.open_radius < 0:
+            raise ConfigError("segmentation blur_sigma, min_area_px and open_radius must be >= 0")
+
+
+@dataclass
+class ContourResult:
+    """Outer contour of the object in one image, with flags instead of exceptions."""
+
+    points: np.ndarray | None  # (N, 2) float pixel coordinates, resampled, fixed orientation
+    area_px: float = 0.0
+    polygon: np.ndarray | None = field(default=None, repr=False)  # (M, 2) raw boundary pixels
+    no_object: bool = False
+    touches_border: bool = False
+    too_small: bool = False
+    mask: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def usable(self) -> bool:
+        """True when a contour exists and is large enough to match (border contact is allowed)."""
+        return self.points is not None and not self.no_object and not self.too_small
+
+    def flags(self) -> dict[str, bool]:
+        """The flags as a JSON-ready mapping."""
+        return {"no_object": self.no_object, "touches_border": self.touches_border, "too_small": self.too_small}
+
+
+def validate_image(image: np.ndarray) -> np.ndarray:
+    """Check an image array (H, W), (H, W, 1), (H, W, 3) or (H, W, 4); return it as uint8."""
+    if not isinstance(image, np.ndarray):
+        raise ImageError(f"image must be a numpy array, got {type(image).__name__}")
+    if image.size == 0 or image.ndim not in (2, 3) or min(image.shape[:2]) < 8:
+        raise ImageError(f"image is empty or too small: shape {image.shape}")
+    if image.ndim == 3 and image.shape[2] not in (1, 3, 4):
+        raise ImageError(f"image must have 1, 3 or 4 channels, got {image.shape[2]}")
+    if image.dtype == np.uint8:
+        out = image
+    elif image.dtype == np.uint16:
+        out = (image >> 8).astype(np.uint8)
+    elif np.issubdtype(image.dtype, np.floating):
+        if not np.isfinite(image).all():
+            raise ImageError("image has non-finite values")
+        hi = 1.0 if image.max() <= 1.0 else 255.0
+        out = np.clip(image / hi * 255.0, 0, 255).astype(np.uint8)
+    else:
+        raise ImageError(f"unsupported image dtype {image.dtype}")
+    if out.ndim == 3 and out.shape[2] == 1:
+        out = out[:, :, 0]
+    if out.ndim == 3 and out.shape[2] == 4:
+        out = out[:, :, :3]
+    return np.ascontiguousarray(out)
+
+
+def segment(image: np.ndarray, params: SegmentationParams = SegmentationParams()) -> np.ndarray:
+    """Binary object mask (H, W) uint8 of a uint8 grey or colour image."""
+    img = validate_image(image)
+    if params.blur_sigma > 0:
+        img = cv2.GaussianBlur(img, (0, 0), params.blur_sigma)
+    if params.method == "border":
+        pix = img if img.ndim == 3 else img[:, :, None]
+        border = np.concatenate([pix[0], pix[-1], pix[:, 0], pix[:, -1]])
+        background = np.median(border, axis=0)
+        # |value - background| per channel as a lookup table: far faster than array arithmetic.
+        lut = np.abs(np.arange(256)[:, None] - background[None, :]).clip(0, 255).astype(np.uint8)
+        if img.ndim == 3:
+            diff = cv2.LUT(img, lut.reshape(1, 256, 3))
+            channels = cv2.split(diff)
+            distance = cv2.max(cv2.max(channels[0], channels[1]), channels[2])
+        else:
+            distance = cv2.LUT(img, lut[:, 0])
+        otsu, _ = cv2.threshold(distance, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+        _, mask = cv2.threshold(distance, max(otsu, params.min_contrast), 1, cv2.THRESH_BINARY)
+    else:
+        grey = img if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+        if params.method == "otsu":
+            _, mask = cv2.threshold(grey, 0, 1, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+        else:
+            mask = (grey > params.threshold).astype(np.uint8)
+        if params.dark_object:
+            mask = 1 - mask
+    if params.open_radius > 0:
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * params.open_radius + 1,) * 2)
+        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, k)
+    return mask
+
+
+def resample_closed(points: np.ndarray, n: int = DEFAULT_SAMPLES) -> np.ndarray:
+    """n points equally spaced in arc length along a closed polygon, in positive-area orientation."""
+    p = np.asarray(points, dtype=np.float64)
+    x, y = p[:, 0], p[:, 1]
+    if 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) < 0:
+        p = p[::-1]
+    closed = np.vstack([p, p[:1]])
+    seg = np.linalg.norm(np.diff(closed, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    if s[-1] <= 0:
+        raise ImageError("degenerate contour of zero length")
+    t = np.arange(n) * (s[-1] / n)
+    return np.column_stack([np.interp(t, s, closed[:, 0]), np.interp(t, s, closed[:, 1])])
+
+
+def contour_from_mask(
+    mask: np.ndarray, n: int = DEFAULT_SAMPLES, min_area_px: float = 0.0, border_margin_px: int = 1
+) -> ContourResult:
+    """Largest outer contour of a binary mask, resampled to n points."""
+    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not contours:
+        return ContourResult(None, no_object=True, mask=mask)
+    areas = [cv2.contourArea(c) for c in contours]
+    best = contours[int(np.argmax(areas))].reshape(-1, 2)
+    area = float(max(areas))
+    if len(best) < 3 or area <= 0:
+        return ContourResult(None, area_px=area, no_object=True, mask=mask)
+    h, w = mask.shape[:2]
+    m = border_margin_px
+    touches = bool(
+        (best[:, 0] < m).any() or (best[:, 1] < m).any() or (best[:, 0] >= w - m).any() or (best[:, 1] >= h - m).any()
+    )
+    return ContourResult(
+        resample_closed(best, n),
+        area_px=area,
+        polygon=best.astype(np.float64),
+        touches_border=touches,
+        too_small=area < min_area_px,
+        mask=mask,
+    )
+
+
+def extract_contour(
+    image: np.ndarray, n: int = DEFAULT_SAMPLES, params: SegmentationParams = SegmentationParams()
+) -> ContourResult:
+    """Filter, segment, take the object's outer contour and resample it (step A.2.1)."""
+    return contour_from_mask(segment(image, params), n, params.min_area_px, params.border_margin_px)

@@ -1,0 +1,332 @@
+"""The silhouette database (A.1): every view of every object, its descriptors and clusters.
+
+File format: one `.npz` archive holding the arrays below plus `manifest`, a UTF-8 JSON
+document (format name and version, objects with mesh hashes, render set-up, settings). Files
+are written to a temporary name beside the target and moved into place, so a failed or
+interrupted build never destroys the previous database.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.cluster.vq import kmeans2
+from tqdm import tqdm
+
+from . import __version__
+from .camera import CameraIntrinsics
+from .contour import DEFAULT_SAMPLES, contour_from_mask
+from .descriptors import fourier_descriptors, kept_indices, modulus_features, select_K
+from .errors import ConfigError, DatabaseError
+from .geometry import make_transform
+from .models import ObjectModel
+from .render import render_model_silhouette
+from .viewsphere import ViewSphere, make_view_sphere
+
+FORMAT_NAME = "fd_active_recog.database"
+FORMAT_VERSION = 1
+ARRAYS = (
+    "directions",
+    "neighbours",
+    "view_object",
+    "view_index",
+    "S",
+    "centroid",
+    "K_view",
+    "features",
+    "cluster",
+    "prototypes",
+    "radii",
+    "cluster_start",
+)
+
+
+@dataclass(frozen=True)
+class BuildSettings:
+    """How a database is rendered and reduced."""
+
+    n_samples: int = DEFAULT_SAMPLES
+    chi: float = 0.05  # pixels of the render camera
+    clusters: int = 50
+    distance: float = 0.5  # metres from camera to object centre (at least 2.5 radii)
+    image_size: int = 400
+    fill: float = 0.45  # bounding-sphere radius over half the image size
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        n = self.n_samples
+        if n < 16 or n & (n - 1):
+            raise ConfigError(f"n_samples must be a power of two >= 16, got {n}")
+        if not self.chi > 0:
+            raise ConfigError(f"chi must be positive, got {self.chi}")
+        if self.clusters < 1:
+            raise ConfigError(f"clusters must be >= 1, got {self.clusters}")
+        if not self.distance > 0 or self.image_size < 64 or not 0 < self.fill < 1:
+            raise ConfigError("distance > 0, image_size >= 64 and 0 < fill < 1 are required")
+
+
+@dataclass
+class Database:
+    """In-memory database; arrays are indexed by database view (object x viewpoint), sorted by cluster."""
+
+    manifest: dict
+    directions: np.ndarray  # (V, 3) viewpoint directions of the view sphere
+    neighbours: np.ndarray  # (V, M) view-sphere neighbours, -1 padded
+    view_object: np.ndarray  # (T,) object index
+    view_index: np.ndarray  # (T,) viewpoint index
+    S: np.ndarray  # (T, 2K) complex, kept descriptors of centred contours (normalised coords)
+    centroid: np.ndarray  # (T,) complex, contour centroid relative to the projected object centre
+    K_view: np.ndarray  # (T,) K each view alone needs for chi
+    features: np.ndarray  # (T, 3) clustering space
+    cluster: np.ndarray  # (T,) cluster of each view (non-decreasing)
+    prototypes: np.ndarray  # (C, 3)
+    radii: np.ndarray  # (C,)
+    cluster_start: np.ndarray  # (C + 1,) slice bounds of each cluster
+    moduli: np.ndarray = field(init=False, repr=False)  # |S|
+    unit_moduli: np.ndarray = field(init=False, repr=False)  # |S| / ||S||, for (8)
+    energy: np.ndarray = field(init=False, repr=False)  # S^* S, for (10)
+    lookup: np.ndarray = field(init=False, repr=False)  # (n_objects, V) -> database row
+
+    def __post_init__(self) -> None:
+        self.moduli = np.abs(self.S).astype(np.float32)
+        self.energy = np.sum(self.moduli.astype(np.float64) ** 2, axis=1)
+        self.unit_moduli = (self.moduli / np.sqrt(self.energy)[:, None]).astype(np.float32)
+        self.lookup = np.full((len(self.object_names), len(self.directions)), -1, dtype=np.int64)
+        self.lookup[self.view_object, self.view_index] = np.arange(len(self.view_object))
+
+    @property
+    def object_names(self) -> list[str]:
+        """Object names in index order."""
+        return [o["name"] for o in self.manifest["objects"]]
+
+    @property
+    def n_samples(self) -> int:
+        """Contour samples N."""
+        return int(self.manifest["settings"]["n_samples"])
+
+    @property
+    def K(self) -> int:
+        """Kept coefficients per end of the spectrum."""
+        return int(self.manifest["K"])
+
+    @property
+    def k_index(self) -> np.ndarray:
+        """Frequencies of the kept coefficients."""
+        return kept_indices(self.n_samples, self.K)
+
+    def object_distance(self, obj: np.ndarray | int) -> np.ndarray:
+        """Render distance (metres) of object(s)."""
+        return np.array([o["distance"] for o in self.manifest["objects"]])[obj]
+
+    def view_rotations(self) -> np.ndarray:
+        """R_obj_cam (V, 3, 3) of the render cameras."""
+        from .geometry import look_at_rotation
+
+        return look_at_rotation(-self.directions)
+
+    def save(self, path: str | Path) -> None:
+        """Write atomically: temporary file in the same folder, then rename over the target."""
+        target = Path(path)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        arrays = {name: getattr(self, name) for name in ARRAYS}
+        arrays["manifest"] = np.frombuffer(json.dumps(self.manifest).encode(), dtype=np.uint8)
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez(fh, **arrays)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, target)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+
+
+def load_database(path: str | Path) -> Database:
+    """Read and validate a database file; any problem is a DatabaseError naming the file."""
+    p = Path(path)
+    if not p.is_file():
+        raise DatabaseError(f"database not found: {p} (build one with 'fd-active-recog build-db')")
+    try:
+        with np.load(p, allow_pickle=False) as npz:
+            if "manifest" not in npz.files:
+                raise DatabaseError(f"{p} is not an fd_active_recog database (no manifest)")
+            manifest = json.loads(npz["manifest"].tobytes().decode())
+            if manifest.get("format") != FORMAT_NAME:
+                raise DatabaseError(f"{p} is not an fd_active_recog database")
+            if manifest.get("format_version") != FORMAT_VERSION:
+                raise DatabaseError(
+                    f"{p} has database format version {manifest.get('format_version')}, this build reads "
+                    f"version {FORMAT_VERSION}: rebuild it with 'fd-active-recog build-db'"
+                )
+            missing = [a for a in ARRAYS if a not in npz.files]
+            if missing:
+                raise DatabaseError(f"{p} is incomplete: missing {missing}")
+            arrays = {a: npz[a] for a in ARRAYS}
+    except DatabaseError:
+        raise
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, UnicodeDecodeError) as exc:
+        raise DatabaseError(f"{p} is corrupt or not a database: {exc}") from None
+    _check_consistency(p, manifest, arrays)
+    return Database(manifest=manifest, **arrays)
+
+
+def _check_consistency(p: Path, manifest: dict, a: dict) -> None:
+    try:
+        t = len(a["view_object"])
+        n_obj = len(manifest["objects"])
+        two_k = 2 * int(manifest["K"])
+        ok = (
+            a["S"].shape == (t, two_k)
+            and a["centroid"].shape == (t,)
+            and a["features"].shape == (t, 3)
+            and a["cluster"].shape == (t,)
+            and a["view_index"].shape == (t,)
+            and a["directions"].ndim == 2
+            and a["directions"].shape[1] == 3
+            and len(a["cluster_start"]) == len(a["prototypes"]) + 1
+            and int(a["cluster_start"][-1]) == t
+            and (a["view_object"] >= 0).all()
+            and (a["view_object"] < n_obj).all()
+            and (a["view_index"] >= 0).all()
+            and (a["view_index"] < len(a["directions"])).all()
+            and np.isfinite(a["S"]).all()
+        )
+    except (KeyError, TypeError, ValueError) as exc:
+        raise DatabaseError(f"{p} has an inconsistent manifest: {exc}") from None
+    if not ok:
+        raise DatabaseError(f"{p} is corrupt: array shapes or indices do not agree with the manifest")
+
+
+def render_setup(model: ObjectModel, settings: BuildSettings) -> tuple[CameraIntrinsics, float]:
+    """Database render camera and distance for one object (object fills `fill` of the image)."""
+    r = model.radius
+    d = max(settings.distance, 2.5 * r)
+    half = settings.image_size / 2.0
+    f = settings.fill * half * np.sqrt(d * d - r * r) / r
+    c = (settings.image_size - 1) / 2.0
+    cam = CameraIntrinsics(settings.image_size, settings.image_size, f, f, c, c, "plumb_bob", (0.0,) * 5)
+    return cam, d
+
+
+def _object_views(model: ObjectModel, sphere: ViewSphere, settings: BuildSettings) -> dict:
+    cam, d = render_setup(model, settings)
+    R_obj_cam = sphere.camera_rotations()
+    n = settings.n_samples
+    Z, valid = [], []
+    for R in R_obj_cam:
+        T_cam_obj = make_transform(R.T, [0.0, 0.0, d])
+        mask = render_model_silhouette(model.vertices, model.faces, T_cam_obj, cam)
+        contour = contour_from_mask(mask, n, min_area_px=16)
+        if not contour.usable:
+            valid.append(False)
+            Z.append(np.zeros(n, complex))
+            continue
+        valid.append(True)
+        Z.append(fourier_descriptors(cam.normalize(contour.points)))
+    Z = np.asarray(Z)
+    valid = np.asarray(valid)
+    return {"Z": Z, "valid": valid, "camera": cam, "distance": d}
+
+
+def build_database(
+    models: list[ObjectModel],
+    sphere: ViewSphere,
+    settings: BuildSettings = BuildSettings(),
+    progress: bool = True,
+) -> Database:
+    """Render every viewpoint of every model and build descriptors and clusters."""
+    if not models:
+        raise ConfigError("no objects to build a database from")
+    names = [m.name for m in models]
+    if len(set(names)) != len(names):
+        raise ConfigError(f"object names must be unique, got {names}")
+    n = settings.n_samples
+    rows_Z, rows_obj, rows_view, rows_K, objects = [], [], [], [], []
+    started = time.perf_counter()
+    for i, model in enumerate(tqdm(models, desc="rendering views", unit="object", disable=not progress)):
+        t0 = time.perf_counter()
+        out = _object_views(model, sphere, settings)
+        idx = np.nonzero(out["valid"])[0]
+        if len(idx) == 0:
+            raise ConfigError(f"{model.name}: no view produced a silhouette (is the mesh flat or empty?)")
+        Z = out["Z"][idx]
+        cam = out["camera"]
+        rows_Z.append(Z)
+        rows_obj.append(np.full(len(idx), i, dtype=np.int32))
+        rows_view.append(idx.astype(np.int32))
+        rows_K.append(select_K(np.where(np.arange(n) == 0, 0, Z), settings.chi, scale=cam.fx))
+        objects.append(
+            {
+                "name": model.name,
+                "source": model.source,
+                "mesh_hash": model.mesh_hash,
+                "centre": model.centre.tolist(),
+                "radius": model.radius,
+                "extents": model.extents.tolist(),
+                "distance": out["distance"],
+                "camera": cam.to_dict(),
+                "invalid_views": int((~out["valid"]).sum()),
+                "build_seconds": time.perf_counter() - t0,
+            }
+        )
+    Z = np.concatenate(rows_Z)
+    K_view = np.concatenate(rows_K)
+    K = int(min(K_view.max(), n // 2 - 1))
+    idx = kept_indices(n, K)
+    S = Z[:, idx].astype(np.complex64)
+    centroid = Z[:, 0] / n
+    view_object = np.concatenate(rows_obj)
+    view_index = np.concatenate(rows_view)
+    features = modulus_features(np.abs(S).astype(np.float64))
+    n_clusters = min(settings.clusters, len(S))
+    prototypes, labels = kmeans2(features, n_clusters, minit="++", seed=settings.seed)
+    # Drop empty clusters and renumber so that clusters are contiguous slices.
+    used = np.unique(labels)
+    prototypes = prototypes[used]
+    labels = np.searchsorted(used, labels)
+    order = np.argsort(labels, kind="stable")
+    labels = labels[order]
+    dist = np.linalg.norm(features[order] - prototypes[labels], axis=1)
+    radii = np.zeros(len(prototypes))
+    np.maximum.at(radii, labels, dist)
+    cluster_start = np.searchsorted(labels, np.arange(len(prototypes) + 1))
+    manifest = {
+        "format": FORMAT_NAME,
+        "format_version": FORMAT_VERSION,
+        "created_by": f"fd_active_recog {__version__}",
+        "created_unix": time.time(),
+        "objects": objects,
+        "view_sphere": {"subdivisions": sphere.subdivisions, "placement": sphere.placement, "views": len(sphere)},
+        "settings": settings.__dict__,
+        "K": K,
+        "build_seconds": time.perf_counter() - started,
+    }
+    return Database(
+        manifest=manifest,
+        directions=sphere.directions,
+        neighbours=sphere.neighbours,
+        view_object=view_object[order],
+        view_index=view_index[order],
+        S=S[order],
+        centroid=centroid[order],
+        K_view=K_view[order].astype(np.int32),
+        features=features[order],
+        cluster=labels.astype(np.int32),
+        prototypes=prototypes,
+        radii=radii,
+        cluster_start=cluster_start.astype(np.int64),
+    )
+
+
+def sphere_from_manifest(manifest: dict) -> ViewSphere:
+    """Rebuild the view sphere a database was made with."""
+    vs = manifest["view_sphere"]
+    return make_view_sphere(int(vs["subdivisions"]), str(vs["placement"]))

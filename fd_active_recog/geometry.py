@@ -1,0 +1,87 @@
+"""Rigid-body frames and rotations. Convention: T_a_b maps points in frame b into frame a."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+WORLD_UP = np.array([0.0, 0.0, 1.0])
+
+
+def look_at_rotation(forward: np.ndarray, up: np.ndarray = WORLD_UP) -> np.ndarray:
+    """Rotation R_ref_cam of an optical frame (z forward, x right, y down) looking along `forward`.
+
+    `forward` may be (3,) or (n, 3); image "up" (-y) is as close to `up` as possible. When
+    `forward` is parallel to `up`, the reference y axis serves as up instead.
+    """
+    f = np.atleast_2d(np.asarray(forward, dtype=float))
+    z = f / np.linalg.norm(f, axis=1, keepdims=True)
+    up = np.broadcast_to(np.asarray(up, dtype=float), z.shape).copy()
+    degenerate = np.abs(np.einsum("ij,ij->i", z, up / np.linalg.norm(up, axis=1, keepdims=True))) > 0.999
+    up[degenerate] = [0.0, 1.0, 0.0]
+    x = np.cross(z, up)
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    y = np.cross(z, x)
+    R = np.stack([x, y, z], axis=2)
+    return R[0] if np.ndim(forward) == 1 else R
+
+
+def rot_z(phi: np.ndarray | float) -> np.ndarray:
+    """Rotation about the optical axis by `phi` (radians), i.e. image rotation from x towards y."""
+    phi = np.asarray(phi, dtype=float)
+    c, s = np.cos(phi), np.sin(phi)
+    R = np.zeros(phi.shape + (3, 3))
+    R[..., 0, 0], R[..., 0, 1], R[..., 1, 0], R[..., 1, 1], R[..., 2, 2] = c, -s, s, c, 1.0
+    return R
+
+
+def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Smallest rotation taking unit vector(s) `a` onto `b` (Rodrigues), shapes (3,) or (n, 3)."""
+    a2 = np.atleast_2d(a) / np.linalg.norm(np.atleast_2d(a), axis=1, keepdims=True)
+    b2 = np.atleast_2d(b) / np.linalg.norm(np.atleast_2d(b), axis=1, keepdims=True)
+    axis = np.cross(a2, b2)
+    sin = np.linalg.norm(axis, axis=1)
+    cos = np.einsum("ij,ij->i", a2, b2)
+    angle = np.arctan2(sin, cos)
+    safe = sin > 1e-12
+    axis[safe] /= sin[safe, None]
+    # Antiparallel vectors: any axis orthogonal to a works.
+    anti = (~safe) & (cos < 0)
+    if np.any(anti):
+        ortho = np.cross(a2[anti], [1.0, 0.0, 0.0])
+        small = np.linalg.norm(ortho, axis=1) < 1e-6
+        ortho[small] = np.cross(a2[anti][small], [0.0, 1.0, 0.0])
+        axis[anti] = ortho / np.linalg.norm(ortho, axis=1, keepdims=True)
+    axis[(~safe) & (cos >= 0)] = [1.0, 0.0, 0.0]
+    R = Rotation.from_rotvec(axis * angle[:, None]).as_matrix()
+    return R[0] if np.ndim(a) == 1 and np.ndim(b) == 1 else R
+
+
+def make_transform(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """4x4 homogeneous transform from a rotation and a translation."""
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = t
+    return T
+
+
+def invert_transform(T: np.ndarray) -> np.ndarray:
+    """Inverse of a rigid 4x4 transform."""
+    R, t = T[:3, :3], T[:3, 3]
+    return make_transform(R.T, -R.T @ t)
+
+
+def rotation_angle_deg(R_a: np.ndarray, R_b: np.ndarray) -> float:
+    """Geodesic angle between two rotations, in degrees."""
+    cos = (np.trace(R_a.T @ R_b) - 1.0) / 2.0
+    return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+
+
+def transform_points(T: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Apply a 4x4 transform to (n, 3) points."""
+    return points @ T[:3, :3].T + T[:3, 3]
+
+
+def random_rotation(rng: np.random.Generator) -> np.ndarray:
+    """Uniformly distributed random rotation matrix."""
+    return Rotation.random(random_state=rng).as_matrix()

@@ -1,0 +1,198 @@
+"""Object models: meshes loaded from files or generated primitives, scaled and centred."""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+import yaml
+
+from .errors import ConfigError, MeshError
+
+MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".dae", ".glb", ".gltf")
+UP_AXES = {
+    "z": np.eye(3),
+    "y": np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]),  # +y -> +z
+    "x": np.array([[0.0, 0, -1], [0, 1, 0], [1, 0, 0]]),  # +x -> +z
+    "-z": np.diag([1.0, -1, -1]),
+    "-y": np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]]),
+    "-x": np.array([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]]),
+}
+
+
+@dataclass
+class ObjectModel:
+    """One known object: its mesh in the recognition frame (centre at the origin), and provenance.
+
+    `centre` is where the recognition frame's origin lies in the object's own frame (the mesh
+    file's frame after the configured scale and up-axis), so T_cam_obj = T_cam_centred @ T(-centre).
+    """
+
+    name: str
+    vertices: np.ndarray  # (V, 3), metres, centred
+    faces: np.ndarray  # (F, 3)
+    centre: np.ndarray  # (3,)
+    source: str
+    mesh_hash: str
+
+    @property
+    def radius(self) -> float:
+        """Radius of the bounding sphere about the centre."""
+        return float(np.linalg.norm(self.vertices, axis=1).max())
+
+    @property
+    def extents(self) -> np.ndarray:
+        """Axis-aligned size in metres."""
+        return self.vertices.max(axis=0) - self.vertices.min(axis=0)
+
+    def trimesh(self) -> trimesh.Trimesh:
+        """The centred mesh as a trimesh object."""
+        return trimesh.Trimesh(self.vertices, self.faces, process=False)
+
+
+def pybullet_data_path() -> Path:
+    """Folder of the meshes bundled with pybullet."""
+    import pybullet_data
+
+    return Path(pybullet_data.getDataPath())
+
+
+def resolve_mesh_path(spec: str, base: Path | None = None) -> Path:
+    """Mesh path from a config string: `pybullet_data://rel/path`, absolute, or relative to `base`."""
+    if spec.startswith("pybullet_data://"):
+        return pybullet_data_path() / spec[len("pybullet_data://") :]
+    p = Path(spec).expanduser()
+    if not p.is_absolute() and base is not None:
+        p = base / p
+    return p
+
+
+def _load_trimesh(path: Path) -> trimesh.Trimesh:
+    if not path.is_file():
+        raise MeshError(f"mesh file not found: {path}")
+    if path.suffix.lower() not in MESH_SUFFIXES:
+        raise MeshError(f"{path}: unsupported mesh format (use one of {', '.join(MESH_SUFFIXES)})")
+    try:
+        mesh = trimesh.load(path, force="mesh", process=False)
+    except Exception as exc:  # trimesh raises many types for bad files
+        raise MeshError(f"cannot read mesh {path}: {exc}") from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise MeshError(f"{path} holds no triangles")
+    return mesh
+
+
+def make_primitive(kind: str, **dims: float) -> trimesh.Trimesh:
+    """Paper B's primitives (cone, cube, cylinder, triangular prism, sphere), dimensions in metres."""
+    try:
+        if kind == "cone":
+            mesh = trimesh.creation.cone(radius=dims["radius"], height=dims["height"], sections=64)
+        elif kind in ("cube", "box"):
+            size = dims.get("size")
+            extents = [size] * 3 if size is not None else dims["extents"]
+            mesh = trimesh.creation.box(extents=extents)
+        elif kind == "cylinder":
+            mesh = trimesh.creation.cylinder(radius=dims["radius"], height=dims["height"], sections=64)
+        elif kind == "sphere":
+            mesh = trimesh.creation.icosphere(subdivisions=4, radius=dims["radius"])
+        elif kind in ("triangular_prism", "prism"):
+            side, length = dims["side"], dims["length"]
+            tri = np.array([[0.0, 0.0], [side, 0.0], [side / 2, side * np.sqrt(3) / 2]])
+            mesh = trimesh.creation.extrude_triangulation(tri, np.array([[0, 1, 2]]), length)
+        else:
+            raise ConfigError(f"unknown primitive {kind!r} (cone, cube, cylinder, triangular_prism, sphere)")
+    except KeyError as exc:
+        raise ConfigError(f"primitive {kind!r} needs dimension {exc}") from None
+    return mesh
+
+
+def _centre_of_mass(mesh: trimesh.Trimesh) -> np.ndarray:
+    # Open meshes have no volume: fall back to the area-weighted surface centroid.
+    if mesh.is_watertight and mesh.volume > 1e-12:
+        return np.asarray(mesh.center_mass, dtype=float)
+    areas = mesh.area_faces
+    return (mesh.triangles_center * areas[:, None]).sum(axis=0) / areas.sum()
+
+
+def mesh_hash(vertices: np.ndarray, faces: np.ndarray) -> str:
+    """SHA-256 of the final geometry, so any change of file, scale or axis is detected."""
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(vertices, dtype=np.float64).tobytes())
+    h.update(np.ascontiguousarray(faces, dtype=np.int64).tobytes())
+    return h.hexdigest()
+
+
+def build_model(
+    name: str,
+    mesh: trimesh.Trimesh,
+    source: str,
+    scale: float | None = None,
+    size: float | None = None,
+    up_axis: str = "z",
+) -> ObjectModel:
+    """Scale (factor, or longest extent `size` in metres), turn `up_axis` onto +z, centre the mesh."""
+    if up_axis not in UP_AXES:
+        raise ConfigError(f"{name}: up_axis must be one of {', '.join(UP_AXES)}, got {up_axis!r}")
+    vertices = np.asarray(mesh.vertices, dtype=np.float64) @ UP_AXES[up_axis].T
+    if size is not None:
+        extent = float((vertices.max(axis=0) - vertices.min(axis=0)).max())
+        if extent <= 0:
+            raise MeshError(f"{name}: mesh has zero extent")
+        scale = float(size) / extent
+    if scale is not None:
+        if not scale > 0:
+            raise ConfigError(f"{name}: scale must be positive, got {scale}")
+        vertices = vertices * float(scale)
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    if not np.isfinite(vertices).all():
+        raise MeshError(f"{name}: mesh has non-finite vertices")
+    scaled = trimesh.Trimesh(vertices, faces, process=False)
+    if scaled.area <= 0:
+        raise MeshError(f"{name}: mesh has zero surface area")
+    centre = _centre_of_mass(scaled)
+    return ObjectModel(name, vertices - centre, faces, centre, source, mesh_hash(vertices, faces))
+
+
+def load_mesh_model(path: str | Path, scale: float | None = None, up_axis: str = "z") -> ObjectModel:
+    """Model from a mesh file in metres, named by its file stem."""
+    p = Path(path)
+    return build_model(p.stem, _load_trimesh(p), str(p), scale=scale, up_axis=up_axis)
+
+
+def _model_from_entry(entry: dict, base: Path) -> ObjectModel:
+    if not isinstance(entry, dict) or "name" not in entry:
+        raise ConfigError(f"each object needs a 'name': {entry!r}")
+    name = str(entry["name"])
+    common = {"scale": entry.get("scale"), "size": entry.get("size"), "up_axis": str(entry.get("up_axis", "z"))}
+    if "primitive" in entry:
+        prim = dict(entry["primitive"])
+        kind = prim.pop("type", None)
+        if kind is None:
+            raise ConfigError(f"{name}: primitive needs a 'type'")
+        mesh = make_primitive(str(kind), **{k: float(v) if not isinstance(v, list) else v for k, v in prim.items()})
+        return build_model(name, mesh, f"primitive:{kind}", **common)
+    if "mesh" in entry:
+        path = resolve_mesh_path(str(entry["mesh"]), base)
+        return build_model(name, _load_trimesh(path), str(entry["mesh"]), **common)
+    raise ConfigError(f"{name}: give either 'mesh' or 'primitive'")
+
+
+def load_objects_config(path: str | Path) -> tuple[list[ObjectModel], dict]:
+    """Models listed in an objects YAML file, and its optional `database` settings block."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"objects config not found: {p}")
+    try:
+        doc = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{p} is not valid YAML: {exc}") from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("objects"), list) or not doc["objects"]:
+        raise ConfigError(f"{p}: expected a mapping with a non-empty 'objects' list")
+    models = [_model_from_entry(e, p.parent) for e in doc["objects"]]
+    names = [m.name for m in models]
+    dupes = sorted({n for n in names if names.count(n) > 1})
+    if dupes:
+        raise ConfigError(f"{p}: duplicate object names {dupes}")
+    return models, dict(doc.get("database") or {})

@@ -1,0 +1,337 @@
+"""Single-view recognition (A.2): image -> ranked candidates with 6-DoF poses, and flags."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .camera import CameraIntrinsics
+from .contour import ContourResult, SegmentationParams, extract_contour, resample_closed
+from .database import Database
+from .descriptors import fourier_descriptors, modulus_features
+from .errors import ConfigError
+from .geometry import make_transform, rot_z, rotation_angle_deg, rotation_between
+from .match import discriminate, identify, pose_search
+
+
+@dataclass(frozen=True)
+class RecognizerParams:
+    """Thresholds of single-view recognition; defaults are what `bench/single_view.py` measured."""
+
+    segmentation: SegmentationParams = field(default_factory=SegmentationParams)
+    use_clusters: bool = True
+    epsilon: float = 0.02  # criterion 2, in the 3-modulus space
+    identify_ratio: float = 3.0  # keep J_r <= identify_ratio * J_best + identify_floor
+    identify_floor: float = 2e-3
+    max_pose_candidates: int = 48
+    fine_ratio: float = 2.0  # the candidate set: cost <= fine_ratio * cost_best + fine_floor
+    fine_floor: float = 1e-3
+    size_weight: float = 1.0  # cost added per (log size ratio)^2 when the distance is known
+    size_tolerance: float = 0.25  # |log size ratio| beyond this drops the candidate
+    refine: bool = True  # interpolate the pose between neighbouring views
+    refine_max_angle_deg: float = 30.0
+    pose_class_deg: float = 20.0  # poses further apart than this count as distinct
+    max_candidates: int = 10
+
+    def __post_init__(self) -> None:
+        if self.identify_ratio < 1 or self.fine_ratio < 1:
+            raise ConfigError("identify_ratio and fine_ratio must be >= 1")
+        if self.max_pose_candidates < 1 or self.max_candidates < 1:
+            raise ConfigError("max_pose_candidates and max_candidates must be >= 1")
+
+    @classmethod
+    def from_dict(cls, doc: dict | None) -> RecognizerParams:
+        """Parameters from a mapping (e.g. the `recognizer` block of a YAML file)."""
+        doc = dict(doc or {})
+        seg = SegmentationParams(**doc.pop("segmentation", {}) or {})
+        try:
+            return cls(segmentation=seg, **doc)
+        except TypeError as exc:
+            raise ConfigError(f"unknown recognizer parameter: {exc}") from None
+
+
+@dataclass
+class Candidate:
+    """One database view that explains the scene silhouette, with the pose it implies."""
+
+    object: str
+    object_index: int
+    view: int
+    score: float  # normalised fine similarity f_r / |Zh|^2 (0 = perfect)
+    cost: float  # score plus the size penalty: the ranking key
+    J: float  # normalised identification residual (8)
+    lambda_: float  # scale: scene size over database size in normalised image coordinates
+    phi: float  # in-plane rotation, radians
+    delta: float  # start-point shift, samples
+    size_ratio: float | None  # measured over expected size when the distance is known
+    T_cam_obj: np.ndarray  # 4x4 pose of the object's own frame in the camera optical frame
+
+    def to_json(self) -> dict:
+        """JSON-ready mapping."""
+        return {
+            "object": self.object,
+            "view": self.view,
+            "score": self.score,
+            "cost": self.cost,
+            "J": self.J,
+            "lambda": self.lambda_,
+            "phi_deg": float(np.degrees(self.phi)),
+            "delta": self.delta,
+            "size_ratio": self.size_ratio,
+            "distance": float(np.linalg.norm(self.T_cam_obj[:3, 3])),
+            "pose": {"matrix": self.T_cam_obj.tolist()},
+        }
+
+
+@dataclass
+class ViewResult:
+    """Everything one image gave: candidates (ranked, best first), flags and stage timings."""
+
+    candidates: list[Candidate]
+    flags: dict[str, bool]
+    ambiguous: bool
+    timings_ms: dict[str, float]
+    contour: ContourResult | None = None
+    scene_Zh: np.ndarray | None = None  # kept descriptors of the scene (virtual camera)
+    error: str | None = None
+
+    @property
+    def objects(self) -> list[str]:
+        """Distinct objects in the candidate set, best first."""
+        return list(dict.fromkeys(c.object for c in self.candidates))
+
+    def to_json(self) -> dict:
+        """JSON-ready mapping (one line of `fd-active-recog recognize`)."""
+        return {
+            "candidates": [c.to_json() for c in self.candidates],
+            "objects": self.objects,
+            "ambiguous": self.ambiguous,
+            "flags": self.flags,
+            "error": self.error,
+            "timings_ms": self.timings_ms,
+        }
+
+
+class Timer:
+    """Accumulates per-stage wall times in milliseconds."""
+
+    def __init__(self) -> None:
+        self.t0 = self.last = time.perf_counter()
+        self.ms: dict[str, float] = {}
+
+    def lap(self, stage: str) -> None:
+        """Close the current stage."""
+        now = time.perf_counter()
+        self.ms[stage] = self.ms.get(stage, 0.0) + (now - self.last) * 1e3
+        self.last = now
+
+    def done(self) -> dict[str, float]:
+        """Stage times plus the total."""
+        self.ms["total"] = (time.perf_counter() - self.t0) * 1e3
+        return {k: round(v, 4) for k, v in self.ms.items()}
+
+
+@dataclass
+class SceneContour:
+    """A scene contour expressed in a virtual camera that looks straight at it."""
+
+    Z: np.ndarray  # full spectrum (N,)
+    R_cam_vcam: np.ndarray  # rotation of the virtual camera in the real camera frame
+
+
+def scene_contour(polygon_px: np.ndarray, camera: CameraIntrinsics, n: int) -> SceneContour:
+    """Undistort and normalise the contour, turn it into a camera aimed at its centroid, resample.
+
+    Database silhouettes were rendered with the object on the optical axis; rotating the rays
+    so that the silhouette sits on the axis removes the perspective skew of off-centre objects.
+    """
+    xy = camera.normalize(polygon_px)
+    rays = np.column_stack([xy, np.ones(len(xy))])
+    centre = rays.mean(axis=0)
+    R_cam_vcam = rotation_between(np.array([0.0, 0.0, 1.0]), centre / np.linalg.norm(centre))
+    v = rays @ R_cam_vcam  # R_vcam_cam @ ray, row-wise
+    xy_v = v[:, :2] / v[:, 2:3]
+    return SceneContour(fourier_descriptors(resample_closed(xy_v, n)), R_cam_vcam)
+
+
+class SingleViewRecognizer:
+    """Recognises one image against a database; stateless between calls."""
+
+    def __init__(self, db: Database, params: RecognizerParams = RecognizerParams()) -> None:
+        self.db = db
+        self.params = params
+        self.k_index = db.k_index
+        self.R_dbcam_obj = np.transpose(db.view_rotations(), (0, 2, 1))  # (V, 3, 3)
+        self.distance = db.object_distance(np.arange(len(db.object_names)))
+        self.centres = np.array([o["centre"] for o in db.manifest["objects"]])
+
+    def recognize(
+        self, image: np.ndarray, camera: CameraIntrinsics, distance: float | None = None
+    ) -> ViewResult:
+        """Candidates for one camera image; `distance` (camera to object centre, m) enables the size cue."""
+        timer = Timer()
+        contour = extract_contour(image, self.db.n_samples, self.params.segmentation)
+        timer.lap("contour")
+        if not contour.usable:
+            reason = "no object in view" if contour.no_object else "object too small"
+            return ViewResult([], contour.flags(), False, timer.done(), contour, error=reason)
+        result = self.recognize_contour(contour.polygon, camera, distance, timer)
+        result.flags = contour.flags()
+        result.contour = contour
+        return result
+
+    def recognize_contour(
+        self,
+        polygon_px: np.ndarray,
+        camera: CameraIntrinsics,
+        distance: float | None = None,
+        timer: Timer | None = None,
+    ) -> ViewResult:
+        """Candidates for an already extracted contour polygon (pixels)."""
+        timer = timer or Timer()
+        p, db = self.params, self.db
+        scene = scene_contour(polygon_px, camera, db.n_samples)
+        Zh = scene.Z[self.k_index]
+        moduli = np.abs(Zh)
+        timer.lap("descriptors")
+
+        rows = self._working_subspace(moduli)
+        timer.lap("discrimination")
+
+        J, _ = identify(moduli, db.unit_moduli[rows])
+        limit = p.identify_ratio * J.min() + p.identify_floor
+        pick = np.nonzero(J <= limit)[0]
+        if len(pick) > p.max_pose_candidates:
+            pick = pick[np.argpartition(J[pick], p.max_pose_candidates - 1)[: p.max_pose_candidates]]
+        cand_rows, cand_J = rows[pick], J[pick]
+        timer.lap("identification")
+
+        delta, q, f = pose_search(Zh, db.S[cand_rows], self.k_index, db.n_samples)
+        lam = np.abs(q)
+        obj = db.view_object[cand_rows]
+        cost = f.copy()
+        size_ratio = None
+        if distance is not None:
+            size_ratio = lam * distance / self.distance[obj]
+            log_ratio = np.log(size_ratio)
+            cost = cost + p.size_weight * log_ratio**2
+            cost[np.abs(log_ratio) > p.size_tolerance] = np.inf
+        order = np.argsort(cost)
+        finite = np.isfinite(cost[order])
+        order = order[finite]
+        if len(order) == 0:
+            timer.lap("pose")
+            return ViewResult([], {}, False, timer.done(), scene_Zh=Zh, error="no candidate of a plausible size")
+        keep = cost[order] <= p.fine_ratio * cost[order[0]] + p.fine_floor
+        order = order[keep][: p.max_candidates]
+        timer.lap("pose")
+
+        candidates = []
+        refined_objects = 0
+        seen_objects: set[int] = set()
+        for i in order:
+            row = int(cand_rows[i])
+            o = int(obj[i])
+            R_vcam_obj = rot_z(np.angle(q[i])) @ self.R_dbcam_obj[db.view_index[row]]
+            lam_i = float(lam[i])
+            centre = complex(scene.Z[0] / db.n_samples - q[i] * db.centroid[row])
+            if p.refine and o not in seen_objects and refined_objects < 3:
+                R_vcam_obj, lam_i, centre = self._refine(row, Zh, scene, R_vcam_obj, float(f[i]), lam_i, centre)
+                refined_objects += 1
+            seen_objects.add(o)
+            T = self._pose(scene.R_cam_vcam, R_vcam_obj, lam_i, centre, o)
+            candidates.append(
+                Candidate(
+                    object=db.object_names[o],
+                    object_index=o,
+                    view=int(db.view_index[row]),
+                    score=float(f[i]),
+                    cost=float(cost[i]),
+                    J=float(cand_J[i]),
+                    lambda_=lam_i,
+                    phi=float(np.angle(q[i])),
+                    delta=float(delta[i]),
+                    size_ratio=None if size_ratio is None else float(size_ratio[i]),
+                    T_cam_obj=T,
+                )
+            )
+        timer.lap("refine")
+        return ViewResult(candidates, {}, self._ambiguous(candidates), timer.done(), scene_Zh=Zh)
+
+    def _working_subspace(self, moduli: np.ndarray) -> np.ndarray:
+        db, p = self.db, self.params
+        if not p.use_clusters or len(db.prototypes) <= 1:
+            return np.arange(len(db.view_object))
+        kept = discriminate(modulus_features(moduli), db.prototypes, db.radii, p.epsilon)
+        starts, ends = db.cluster_start[kept], db.cluster_start[kept + 1]
+        return np.concatenate([np.arange(s, e) for s, e in zip(starts, ends, strict=False)])
+
+    def _refine(
+        self,
+        row: int,
+        Zh: np.ndarray,
+        scene: SceneContour,
+        R0: np.ndarray,
+        f0: float,
+        lam0: float,
+        centre0: complex,
+    ) -> tuple[np.ndarray, float, complex]:
+        """Blend the pose of a view with its view-sphere neighbours, weighted by fit.
+
+        Each neighbouring database view gives its own pose estimate; their likelihood-weighted
+        rotation mean interpolates between the discrete viewpoints. Neighbours whose pose lands
+        far away (symmetric objects choosing another start point) are left out.
+        """
+        db = self.db
+        o = int(db.view_object[row])
+        nb = db.neighbours[db.view_index[row]]
+        nb_rows = db.lookup[o, nb[nb >= 0]]
+        nb_rows = nb_rows[nb_rows >= 0]
+        if len(nb_rows) == 0:
+            return R0, lam0, centre0
+        _, q, f = pose_search(Zh, db.S[nb_rows], self.k_index, db.n_samples)
+        R_nb = rot_z(np.angle(q)) @ self.R_dbcam_obj[db.view_index[nb_rows]]
+        close = np.array([rotation_angle_deg(R0, R) < self.params.refine_max_angle_deg for R in R_nb])
+        if not close.any():
+            return R0, lam0, centre0
+        Rs = np.concatenate([R0[None], R_nb[close]])
+        fs = np.concatenate([[f0], f[close]])
+        lams = np.concatenate([[lam0], np.abs(q[close])])
+        cents = np.concatenate(
+            [[centre0], scene.Z[0] / db.n_samples - q[close] * db.centroid[nb_rows[close]]]
+        )
+        # Inverse-residual weights: a neighbour that fits as well as the best counts as much.
+        w = 1.0 / np.maximum(fs, 1e-9)
+        w = np.where(fs <= 2.0 * f0 + 1e-6, w, 0.0)
+        w /= w.sum()
+        R = Rotation.from_matrix(Rs).mean(weights=w).as_matrix()
+        return R, float(w @ lams), complex(w @ cents)
+
+    def _pose(self, R_cam_vcam: np.ndarray, R_vcam_obj: np.ndarray, lam: float, centre: complex, o: int) -> np.ndarray:
+        """T_cam_obj of the object's own frame from rotation, scale and image position (11).
+
+        The database view was seen by a camera aimed at the object centre, so the rotation is
+        composed in the frame of a camera aimed at the estimated centre, not at the contour.
+        """
+        depth = self.distance[o] / lam
+        ray = np.array([centre.real, centre.imag, 1.0])
+        ray /= np.linalg.norm(ray)
+        R_cam_lcam = R_cam_vcam @ rotation_between(np.array([0.0, 0.0, 1.0]), ray)
+        T_cam_centred = make_transform(R_cam_lcam @ R_vcam_obj, R_cam_vcam @ (depth * ray))
+        return T_cam_centred @ make_transform(np.eye(3), -self.centres[o])
+
+    def _ambiguous(self, candidates: list[Candidate]) -> bool:
+        if len({c.object for c in candidates}) > 1:
+            return True
+        if len(candidates) <= 1:
+            return False
+        R0 = candidates[0].T_cam_obj[:3, :3]
+        return any(rotation_angle_deg(R0, c.T_cam_obj[:3, :3]) > self.params.pose_class_deg for c in candidates[1:])
+
+
+def params_dict(params: RecognizerParams) -> dict:
+    """Parameters as a plain mapping, for manifests and logs."""
+    return asdict(params)

@@ -1,0 +1,34 @@
+"""ament_python package definition of fd_active_recog."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "fd_active_recog"
+
+# Each executable is exposed twice: a hyphenated console script for a plain venv, and the
+# underscore name that `ros2 run fd_active_recog <exe>` finds in lib/fd_active_recog/.
+EXECUTABLES = {
+    "fd-active-recog": "fd_active_recog.cli:main",
+}
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+    ],
+    package_data={PACKAGE: ["data/*"]},
+    install_requires=["setuptools", "numpy", "scipy", "opencv-python-headless", "trimesh", "PyYAML", "tqdm"],
+    extras_require={"test": ["pytest", "hypothesis"]},
+    zip_safe=True,
+    maintainer="fd_active_recog developers",
+    maintainer_email="dev@fd-active-recog.invalid",
+    description="Active 3D object recognition with Fourier descriptors and next-best-view planning.",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={"console_scripts": [f"{name} = {target}" for name, target in EXECUTABLES.items()]},
+)
