@@ -134,6 +134,22 @@ def resample_closed(points: np.ndarray, n: int = DEFAULT_SAMPLES) -> np.ndarray:
     return np.column_stack([np.interp(t, s, closed[:, 0]), np.interp(t, s, closed[:, 1])])
 
 
+def outward_offset(polygon: np.ndarray, distance: float = 0.5) -> np.ndarray:
+    """Move boundary-pixel centres `distance` pixels outward along the normal.
+
+    OpenCV's contour runs through the centres of the outermost object pixels, half a pixel
+    inside the true edge; without this the scale of small silhouettes is biased low.
+    """
+    p = np.asarray(polygon, dtype=np.float64)
+    if len(p) < 3:
+        return p
+    tangent = np.roll(p, -2, axis=0) - np.roll(p, 2, axis=0)
+    norm = np.linalg.norm(tangent, axis=1, keepdims=True)
+    tangent = np.where(norm > 0, tangent / np.maximum(norm, 1e-12), 0.0)
+    sign = 1.0 if 0.5 * np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1]) > 0 else -1.0
+    return p + sign * distance * np.column_stack([tangent[:, 1], -tangent[:, 0]])
+
+
 def contour_from_mask(
     mask: np.ndarray, n: int = DEFAULT_SAMPLES, min_area_px: float = 0.0, border_margin_px: int = 1
 ) -> ContourResult:
@@ -144,6 +160,7 @@ def contour_from_mask(
     areas = [cv2.contourArea(c) for c in contours]
     best = contours[int(np.argmax(areas))].reshape(-1, 2)
     area = float(max(areas))
+    edge = outward_offset(best)
     if len(best) < 3 or area <= 0:
         return ContourResult(None, area_px=area, no_object=True, mask=mask)
     h, w = mask.shape[:2]
@@ -152,9 +169,9 @@ def contour_from_mask(
         (best[:, 0] < m).any() or (best[:, 1] < m).any() or (best[:, 0] >= w - m).any() or (best[:, 1] >= h - m).any()
     )
     return ContourResult(
-        resample_closed(best, n),
+        resample_closed(edge, n),
         area_px=area,
-        polygon=best.astype(np.float64),
+        polygon=edge,
         touches_border=touches,
         too_small=area < min_area_px,
         mask=mask,

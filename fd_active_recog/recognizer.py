@@ -27,6 +27,7 @@ class RecognizerParams:
     identify_ratio: float = 3.0  # keep J_r <= identify_ratio * J_best + identify_floor
     identify_floor: float = 2e-3
     max_pose_candidates: int = 48
+    views_per_object: int = 8
     fine_ratio: float = 2.0  # the candidate set: cost <= fine_ratio * cost_best + fine_floor
     fine_floor: float = 1e-3
     size_weight: float = 1.0  # cost added per (log size ratio)^2 when the distance is known
@@ -201,11 +202,18 @@ class SingleViewRecognizer:
         rows = self._working_subspace(moduli)
         timer.lap("discrimination")
 
-        J, _ = identify(moduli, db.unit_moduli[rows])
+        J, lam_norm = identify(moduli, db.unit_moduli[rows])
+        if distance is not None:
+            # Size check on the moduli's lambda (7) before any pose work.
+            lam_r = lam_norm / np.sqrt(db.energy[rows])
+            plausible = np.abs(np.log(lam_r * distance / self.distance[db.view_object[rows]])) <= p.size_tolerance
+            rows, J = rows[plausible], J[plausible]
+            if len(rows) == 0:
+                timer.lap("identification")
+                return ViewResult([], {}, False, timer.done(), scene_Zh=Zh, error="no object of a plausible size")
         limit = p.identify_ratio * J.min() + p.identify_floor
         pick = np.nonzero(J <= limit)[0]
-        if len(pick) > p.max_pose_candidates:
-            pick = pick[np.argpartition(J[pick], p.max_pose_candidates - 1)[: p.max_pose_candidates]]
+        pick = self._diverse(pick[np.argsort(J[pick])], db.view_object[rows[pick[np.argsort(J[pick])]]])
         cand_rows, cand_J = rows[pick], J[pick]
         timer.lap("identification")
 
@@ -260,6 +268,20 @@ class SingleViewRecognizer:
             )
         timer.lap("refine")
         return ViewResult(candidates, {}, self._ambiguous(candidates), timer.done(), scene_Zh=Zh)
+
+    def _diverse(self, ranked: np.ndarray, objects: np.ndarray) -> np.ndarray:
+        """Best-first candidates, at most `views_per_object` per object, `max_pose_candidates` in all.
+
+        Without the per-object cap one object with many similar views (a sphere) would crowd
+        every other object out of the pose step.
+        """
+        p = self.params
+        order = np.argsort(objects, kind="stable")
+        sorted_obj = objects[order]
+        first = np.searchsorted(sorted_obj, sorted_obj, side="left")
+        rank = np.empty(len(objects), dtype=np.int64)
+        rank[order] = np.arange(len(objects)) - first
+        return ranked[rank < p.views_per_object][: p.max_pose_candidates]
 
     def _working_subspace(self, moduli: np.ndarray) -> np.ndarray:
         db, p = self.db, self.params

@@ -1,0 +1,43 @@
+"""Shared fixtures: a few models, a small database built once, a camera."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+
+from fd_active_recog.camera import intrinsics_for_fov  # noqa: E402
+from fd_active_recog.database import BuildSettings, build_database  # noqa: E402
+from fd_active_recog.models import build_model, load_mesh_model, make_primitive, resolve_mesh_path  # noqa: E402
+from fd_active_recog.viewsphere import view_sphere_for_count  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def camera():
+    return intrinsics_for_fov(640, 480, 60.0)
+
+
+@pytest.fixture(scope="session")
+def models():
+    bunny = load_mesh_model(resolve_mesh_path("pybullet_data://bunny.obj"), scale=0.09)
+    duck = load_mesh_model(resolve_mesh_path("pybullet_data://duck.obj"), scale=0.09)
+    return [
+        bunny,
+        duck,
+        build_model("cube", make_primitive("cube", size=0.1), "primitive:cube"),
+        build_model("cone", make_primitive("cone", radius=0.05, height=0.14), "primitive:cone"),
+        build_model("prism", make_primitive("triangular_prism", side=0.1, length=0.16), "primitive:prism"),
+    ]
+
+
+@pytest.fixture(scope="session")
+def small_db(models):
+    return build_database(models, view_sphere_for_count(320), BuildSettings(chi=0.5, clusters=20), progress=False)
+
+
+@pytest.fixture()
+def rng():
+    return np.random.default_rng(1234)

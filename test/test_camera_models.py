@@ -1,0 +1,120 @@
+"""camera_info YAML, object configs and meshes."""
+
+import numpy as np
+import pytest
+import trimesh
+import yaml
+
+from fd_active_recog.camera import CameraIntrinsics, intrinsics_for_fov, load_camera_info
+from fd_active_recog.errors import CameraInfoError, ConfigError, MeshError
+from fd_active_recog.models import build_model, load_mesh_model, load_objects_config, make_primitive
+
+
+def test_camera_info_round_trip(tmp_path):
+    cam = CameraIntrinsics(640, 480, 500.0, 505.0, 320.5, 239.5, "plumb_bob", (0.1, -0.05, 0.001, 0.002, 0.0))
+    cam.save_yaml(tmp_path / "c.yaml")
+    assert load_camera_info(tmp_path / "c.yaml") == cam
+
+
+def test_undistortion_inverts_distortion():
+    import cv2
+
+    cam = CameraIntrinsics(640, 480, 500.0, 500.0, 320.0, 240.0, "plumb_bob", (0.1, -0.05, 0.001, 0.002, 0.0))
+    norm = np.array([[0.1, -0.2], [0.3, 0.25], [-0.4, 0.1]])
+    px, _ = cv2.projectPoints(
+        np.column_stack([norm, np.ones(3)]), np.zeros(3), np.zeros(3), cam.K, np.array(cam.distortion)
+    )
+    np.testing.assert_allclose(cam.normalize(px.reshape(-1, 2)), norm, atol=1e-5)
+
+
+@pytest.mark.parametrize(
+    "doc",
+    [
+        {"image_width": 640},
+        {"image_width": 640, "image_height": 480, "camera_matrix": {"data": [1, 2, 3]}},
+        {"image_width": 640, "image_height": 480, "camera_matrix": {"data": [0, 0, 0, 0, 0, 0, 0, 0, 1]}},
+        {
+            "image_width": 640,
+            "image_height": 480,
+            "camera_matrix": {"data": [500, 0, 320, 0, 500, 240, 0, 0, 1]},
+            "distortion_model": "fisheye_magic",
+        },
+        "just a string",
+    ],
+)
+def test_bad_camera_info_is_a_clear_error(tmp_path, doc):
+    p = tmp_path / "bad.yaml"
+    p.write_text(yaml.safe_dump(doc))
+    with pytest.raises(CameraInfoError):
+        load_camera_info(p)
+
+
+def test_missing_camera_info(tmp_path):
+    with pytest.raises(CameraInfoError, match="not found"):
+        load_camera_info(tmp_path / "nope.yaml")
+
+
+def test_fov_camera():
+    cam = intrinsics_for_fov(640, 480, 90)
+    assert cam.fx == pytest.approx(320)
+
+
+def test_models_are_centred_scaled_and_rotated(tmp_path):
+    mesh = trimesh.creation.box(extents=[1.0, 2.0, 4.0])
+    mesh.apply_translation([5, 5, 5])
+    m = build_model("b", mesh, "x", size=0.2, up_axis="y")
+    np.testing.assert_allclose(m.extents, [0.05, 0.2, 0.1], atol=1e-9)  # y (2) -> z, z (4) -> -y
+    np.testing.assert_allclose(m.vertices.mean(axis=0), 0, atol=1e-9)
+    assert m.radius == pytest.approx(np.linalg.norm([0.025, 0.1, 0.05]))
+    mesh.export(tmp_path / "thing.stl")
+    loaded = load_mesh_model(tmp_path / "thing.stl")
+    assert loaded.name == "thing"
+    np.testing.assert_allclose(loaded.centre, [5, 5, 5], atol=1e-6)
+
+
+def test_primitives():
+    for kind, dims in [
+        ("cone", {"radius": 0.05, "height": 0.1}),
+        ("cube", {"size": 0.1}),
+        ("cylinder", {"radius": 0.03, "height": 0.1}),
+        ("triangular_prism", {"side": 0.1, "length": 0.1}),
+        ("sphere", {"radius": 0.05}),
+    ]:
+        mesh = make_primitive(kind, **dims)
+        assert mesh.is_watertight, kind
+    with pytest.raises(ConfigError):
+        make_primitive("dodecahedron")
+    with pytest.raises(ConfigError, match="needs dimension"):
+        make_primitive("cone", radius=1)
+
+
+def test_bad_meshes(tmp_path):
+    with pytest.raises(MeshError, match="not found"):
+        load_mesh_model(tmp_path / "missing.obj")
+    (tmp_path / "junk.obj").write_text("this is not a mesh\n")
+    with pytest.raises(MeshError):
+        load_mesh_model(tmp_path / "junk.obj")
+    (tmp_path / "x.txt").write_text("v 0 0 0\n")
+    with pytest.raises(MeshError, match="unsupported"):
+        load_mesh_model(tmp_path / "x.txt")
+
+
+def test_default_config_loads_19_objects_of_plausible_size():
+    models, settings = load_objects_config("config/objects.yaml")
+    assert len(models) >= 19
+    names = {m.name for m in models}
+    assert {"cone", "cube", "cylinder", "triangular_prism", "sphere", "bunny", "duck", "teddy", "mug", "torus"} <= names
+    for m in models:
+        assert 0.10 <= m.extents.max() <= 0.25, (m.name, m.extents)
+    assert settings["views"] == 320
+
+
+def test_bad_configs(tmp_path):
+    p = tmp_path / "c.yaml"
+    for text in ["objects: []", "objects: [{mesh: a.obj}]", "objects: [{name: a}]", ": : :", "[1, 2]"]:
+        p.write_text(text)
+        with pytest.raises(ConfigError):
+            load_objects_config(p)
+    p.write_text("objects: [{name: a, primitive: {type: cube, size: 0.1}}, {name: a, primitive: {type: cube, size: 0.2}}]")
+    with pytest.raises(ConfigError, match="duplicate"):
+        load_objects_config(p)

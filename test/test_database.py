@@ -1,0 +1,116 @@
+"""Database building, the file format, its errors, and safe rebuilding."""
+
+import json
+import zipfile
+
+import numpy as np
+import pytest
+
+from fd_active_recog.database import FORMAT_VERSION, BuildSettings, build_database, load_database
+from fd_active_recog.errors import ConfigError, DatabaseError
+from fd_active_recog.viewsphere import view_sphere_for_count
+
+
+def test_database_contents(small_db, models):
+    db = small_db
+    assert db.object_names == [m.name for m in models]
+    assert len(db.view_object) == len(models) * 320
+    assert db.S.shape == (len(db.view_object), 2 * db.K)
+    assert (np.diff(db.cluster) >= 0).all()
+    # every view lies within its cluster's radius
+    d = np.linalg.norm(db.features - db.prototypes[db.cluster], axis=1)
+    assert (d <= db.radii[db.cluster] + 1e-12).all()
+    assert (db.lookup >= 0).all()
+    for o in db.manifest["objects"]:
+        assert len(o["mesh_hash"]) == 64 and o["distance"] > 0 and "camera" in o
+    # K meets chi for every view (chi 0.5 render pixels)
+    assert db.K == db.K_view.max()
+
+
+def test_round_trip(tmp_path, small_db):
+    p = tmp_path / "db.npz"
+    small_db.save(p)
+    db = load_database(p)
+    np.testing.assert_array_equal(db.S, small_db.S)
+    assert db.manifest == json.loads(json.dumps(small_db.manifest))
+
+
+def test_missing_and_corrupt_files(tmp_path, small_db):
+    with pytest.raises(DatabaseError, match="not found"):
+        load_database(tmp_path / "none.npz")
+    p = tmp_path / "db.npz"
+    small_db.save(p)
+    data = p.read_bytes()
+    (tmp_path / "trunc.npz").write_bytes(data[: len(data) // 2])
+    with pytest.raises(DatabaseError, match="corrupt"):
+        load_database(tmp_path / "trunc.npz")
+    (tmp_path / "text.npz").write_text("hello")
+    with pytest.raises(DatabaseError):
+        load_database(tmp_path / "text.npz")
+    np.savez(tmp_path / "other.npz", a=np.zeros(3))
+    with pytest.raises(DatabaseError, match="not an fd_active_recog database"):
+        load_database(tmp_path / "other.npz")
+
+
+def rewrite_manifest(src, dst, change):
+    with np.load(src) as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    manifest = json.loads(arrays["manifest"].tobytes())
+    change(manifest, arrays)
+    arrays["manifest"] = np.frombuffer(json.dumps(manifest).encode(), np.uint8)
+    np.savez(dst, **arrays)
+
+
+def test_other_version_and_inconsistent_arrays(tmp_path, small_db):
+    p = tmp_path / "db.npz"
+    small_db.save(p)
+    rewrite_manifest(p, tmp_path / "v.npz", lambda m, a: m.update(format_version=FORMAT_VERSION + 1))
+    with pytest.raises(DatabaseError, match="format version"):
+        load_database(tmp_path / "v.npz")
+    rewrite_manifest(p, tmp_path / "k.npz", lambda m, a: m.update(K=m["K"] + 1))
+    with pytest.raises(DatabaseError, match="corrupt"):
+        load_database(tmp_path / "k.npz")
+
+    def drop(m, a):
+        del a["S"]
+
+    rewrite_manifest(p, tmp_path / "s.npz", drop)
+    with pytest.raises(DatabaseError, match="missing"):
+        load_database(tmp_path / "s.npz")
+
+
+def test_damaged_member_is_detected(tmp_path, small_db):
+    p = tmp_path / "db.npz"
+    small_db.save(p)
+    with zipfile.ZipFile(p) as z:
+        info = z.getinfo("S.npy")
+    raw = bytearray(p.read_bytes())
+    start = info.header_offset + 30 + len(info.filename) + 200
+    raw[start : start + 64] = b"\xff" * 64
+    (tmp_path / "bad.npz").write_bytes(bytes(raw))
+    with pytest.raises(DatabaseError):
+        load_database(tmp_path / "bad.npz")
+
+
+def test_failed_save_keeps_the_old_file(tmp_path, small_db, monkeypatch):
+    p = tmp_path / "db.npz"
+    small_db.save(p)
+    before = p.read_bytes()
+
+    def boom(*a, **k):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(np, "savez", boom)
+    with pytest.raises(OSError):
+        small_db.save(p)
+    assert p.read_bytes() == before
+    assert [f.name for f in tmp_path.iterdir()] == ["db.npz"]  # no temporary left behind
+
+
+def test_build_errors(models):
+    with pytest.raises(ConfigError):
+        build_database([], view_sphere_for_count(80), progress=False)
+    with pytest.raises(ConfigError, match="unique"):
+        build_database([models[0], models[0]], view_sphere_for_count(80), progress=False)
+    with pytest.raises(ConfigError):
+        BuildSettings(n_samples=500)

@@ -1,0 +1,52 @@
+"""The exact rasteriser against pyrender, and its fill rule."""
+
+import numpy as np
+import pytest
+
+from fd_active_recog.geometry import make_transform, random_rotation
+from fd_active_recog.models import build_model, make_primitive
+from fd_active_recog.render import ShadedRenderer, rasterize_silhouette, render_model_silhouette
+
+
+def iou(a, b):
+    return (a & b).sum() / max((a | b).sum(), 1)
+
+
+def test_rasteriser_agrees_with_pyrender(models, camera, rng):
+    renderer = ShadedRenderer(camera)
+    scores = []
+    for model in models:
+        for _ in range(3):
+            T = make_transform(random_rotation(rng), [rng.uniform(-0.05, 0.05), rng.uniform(-0.04, 0.04), 0.4])
+            ours = render_model_silhouette(model.vertices, model.faces, T, camera)
+            theirs = renderer.render(model.vertices, model.faces, T).mask
+            scores.append(iou(ours, theirs))
+    assert min(scores) >= 0.98, scores
+
+
+def test_overlapping_triangles_leave_no_holes(camera):
+    # A closed box seen face-on: front and back faces overlap everywhere inside.
+    box = build_model("box", make_primitive("cube", size=0.1), "box")
+    mask = render_model_silhouette(box.vertices, box.faces, make_transform(np.eye(3), [0, 0, 0.5]), camera)
+    ys, xs = np.nonzero(mask)
+    assert mask.sum() == (xs.max() - xs.min() + 1) * (ys.max() - ys.min() + 1)
+    half = camera.fx * 0.05 / 0.45
+    assert xs.max() - xs.min() + 1 == pytest.approx(2 * half, abs=1.0)
+
+
+def test_pixel_centre_rule_is_exact(camera):
+    # One triangle covering pixel centres (u, v) with u + v <= 20 from (0, 0).
+    fx, fy = camera.fx, camera.fy
+    z = 1.0
+    pts = np.array([[0, 0], [20.5, 0], [0, 20.5]], float)
+    verts = np.column_stack([(pts[:, 0] - camera.cx) * z / fx, (pts[:, 1] - camera.cy) * z / fy, np.full(3, z)])
+    mask = rasterize_silhouette(verts, np.array([[0, 1, 2]]), camera)
+    u, v = np.meshgrid(np.arange(camera.width), np.arange(camera.height))
+    expected = (u + v <= 20.5) & (u >= 0) & (v >= 0)
+    assert (mask.astype(bool) == expected).all()
+
+
+def test_objects_behind_the_camera_are_not_drawn(camera):
+    box = build_model("box", make_primitive("cube", size=0.1), "box")
+    mask = render_model_silhouette(box.vertices, box.faces, make_transform(np.eye(3), [0, 0, -0.5]), camera)
+    assert mask.sum() == 0
