@@ -90,7 +90,9 @@ def segment(image: np.ndarray, params: SegmentationParams = SegmentationParams()
     """Binary object mask (H, W) uint8 of a uint8 grey or colour image."""
     img = validate_image(image)
     if params.blur_sigma > 0:
-        img = cv2.GaussianBlur(img, (0, 0), params.blur_sigma)
+        # A 3x3 kernel is enough for sigma <= 1 and several times cheaper than the automatic size.
+        ksize = (3, 3) if params.blur_sigma <= 1.0 else (0, 0)
+        img = cv2.GaussianBlur(img, ksize, params.blur_sigma)
     if params.method == "border":
         pix = img if img.ndim == 3 else img[:, :, None]
         border = np.concatenate([pix[0], pix[-1], pix[:, 0], pix[:, -1]])

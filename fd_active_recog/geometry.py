@@ -37,23 +37,26 @@ def rot_z(phi: np.ndarray | float) -> np.ndarray:
 
 def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Smallest rotation taking unit vector(s) `a` onto `b` (Rodrigues), shapes (3,) or (n, 3)."""
-    a2 = np.atleast_2d(a) / np.linalg.norm(np.atleast_2d(a), axis=1, keepdims=True)
-    b2 = np.atleast_2d(b) / np.linalg.norm(np.atleast_2d(b), axis=1, keepdims=True)
-    axis = np.cross(a2, b2)
-    sin = np.linalg.norm(axis, axis=1)
-    cos = np.einsum("ij,ij->i", a2, b2)
-    angle = np.arctan2(sin, cos)
-    safe = sin > 1e-12
-    axis[safe] /= sin[safe, None]
-    # Antiparallel vectors: any axis orthogonal to a works.
-    anti = (~safe) & (cos < 0)
-    if np.any(anti):
-        ortho = np.cross(a2[anti], [1.0, 0.0, 0.0])
-        small = np.linalg.norm(ortho, axis=1) < 1e-6
-        ortho[small] = np.cross(a2[anti][small], [0.0, 1.0, 0.0])
-        axis[anti] = ortho / np.linalg.norm(ortho, axis=1, keepdims=True)
-    axis[(~safe) & (cos >= 0)] = [1.0, 0.0, 0.0]
-    R = Rotation.from_rotvec(axis * angle[:, None]).as_matrix()
+    a2 = np.atleast_2d(np.asarray(a, dtype=float))
+    b2 = np.atleast_2d(np.asarray(b, dtype=float))
+    a2 = a2 / np.linalg.norm(a2, axis=1, keepdims=True)
+    b2 = b2 / np.linalg.norm(b2, axis=1, keepdims=True)
+    a2, b2 = np.broadcast_arrays(a2, b2)
+    v = np.cross(a2, b2)
+    c = np.einsum("ij,ij->i", a2, b2)
+    vx = np.zeros((len(v), 3, 3))
+    vx[:, 0, 1], vx[:, 0, 2], vx[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+    vx = vx - np.transpose(vx, (0, 2, 1))
+    near_anti = c < -1.0 + 1e-9
+    scale = 1.0 / np.where(near_anti, 1.0, 1.0 + c)
+    R = np.eye(3) + vx + (vx @ vx) * scale[:, None, None]
+    if np.any(near_anti):
+        # Antiparallel: a half turn about any axis orthogonal to a.
+        for i in np.nonzero(near_anti)[0]:
+            ortho = np.cross(a2[i], [1.0, 0.0, 0.0])
+            if np.linalg.norm(ortho) < 1e-6:
+                ortho = np.cross(a2[i], [0.0, 1.0, 0.0])
+            R[i] = Rotation.from_rotvec(np.pi * ortho / np.linalg.norm(ortho)).as_matrix()
     return R[0] if np.ndim(a) == 1 and np.ndim(b) == 1 else R
 
 

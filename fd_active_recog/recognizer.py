@@ -34,6 +34,7 @@ class RecognizerParams:
     size_tolerance: float = 0.25  # |log size ratio| beyond this drops the candidate
     refine: bool = True  # interpolate the pose between neighbouring views
     refine_max_angle_deg: float = 30.0
+    refine_objects: int = 2  # how many of the best objects get the refinement
     pose_class_deg: float = 20.0  # poses further apart than this count as distinct
     max_candidates: int = 10
 
@@ -246,7 +247,7 @@ class SingleViewRecognizer:
             R_vcam_obj = rot_z(np.angle(q[i])) @ self.R_dbcam_obj[db.view_index[row]]
             lam_i = float(lam[i])
             centre = complex(scene.Z[0] / db.n_samples - q[i] * db.centroid[row])
-            if p.refine and o not in seen_objects and refined_objects < 3:
+            if p.refine and o not in seen_objects and refined_objects < p.refine_objects:
                 R_vcam_obj, lam_i, centre = self._refine(row, Zh, scene, R_vcam_obj, float(f[i]), lam_i, centre)
                 refined_objects += 1
             seen_objects.add(o)
@@ -316,7 +317,8 @@ class SingleViewRecognizer:
             return R0, lam0, centre0
         _, q, f = pose_search(Zh, db.S[nb_rows], self.k_index, db.n_samples)
         R_nb = rot_z(np.angle(q)) @ self.R_dbcam_obj[db.view_index[nb_rows]]
-        close = np.array([rotation_angle_deg(R0, R) < self.params.refine_max_angle_deg for R in R_nb])
+        cos = (np.einsum("ij,nij->n", R0, R_nb) - 1.0) / 2.0
+        close = cos > np.cos(np.radians(self.params.refine_max_angle_deg))
         if not close.any():
             return R0, lam0, centre0
         Rs = np.concatenate([R0[None], R_nb[close]])

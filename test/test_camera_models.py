@@ -115,6 +115,7 @@ def test_bad_configs(tmp_path):
         p.write_text(text)
         with pytest.raises(ConfigError):
             load_objects_config(p)
-    p.write_text("objects: [{name: a, primitive: {type: cube, size: 0.1}}, {name: a, primitive: {type: cube, size: 0.2}}]")
+    cube = "primitive: {type: cube, size: 0.1}"
+    p.write_text(f"objects: [{{name: a, {cube}}}, {{name: a, {cube}}}]")
     with pytest.raises(ConfigError, match="duplicate"):
         load_objects_config(p)

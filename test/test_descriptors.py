@@ -90,7 +90,7 @@ def test_identification_matches_brute_force_minimum():
     rows = rng.uniform(0.1, 2, (5, 40))
     unit = rows / np.linalg.norm(rows, axis=1, keepdims=True)
     J, lam_norm = identify(a, unit)
-    for r, j, ln in zip(rows, J, lam_norm):
+    for r, j, ln in zip(rows, J, lam_norm, strict=False):
         lams = np.linspace(0, 5, 200_001)
         brute = ((a[None] - lams[:, None] * r[None]) ** 2).sum(axis=1)  # (7)
         lam_star = a @ r / (r @ r)

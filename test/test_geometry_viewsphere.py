@@ -31,7 +31,7 @@ def test_bad_view_counts_are_refused():
 def test_camera_frames_look_at_the_centre_in_optical_convention():
     vs = view_sphere_for_count(320)
     R = vs.camera_rotations()
-    for Ri, d in zip(R, vs.directions):
+    for Ri, d in zip(R, vs.directions, strict=False):
         np.testing.assert_allclose(Ri.T @ Ri, np.eye(3), atol=1e-12)
         assert np.linalg.det(Ri) == pytest.approx(1.0)
         np.testing.assert_allclose(Ri[:, 2], -d, atol=1e-12)  # z forward, towards the centre

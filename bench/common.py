@@ -1,0 +1,84 @@
+"""Shared pieces of the benchmarks: test sets, error measures, tables."""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from fd_active_recog.camera import CameraIntrinsics, intrinsics_for_fov  # noqa: E402
+from fd_active_recog.cli import cache_dir  # noqa: E402
+from fd_active_recog.database import BuildSettings, Database, build_database, load_database  # noqa: E402
+from fd_active_recog.models import ObjectModel, load_objects_config  # noqa: E402
+from fd_active_recog.render import render_model_silhouette  # noqa: E402
+from fd_active_recog.scenes import SceneImage, SceneRenderer, random_pose  # noqa: E402
+from fd_active_recog.viewsphere import view_sphere_for_count  # noqa: E402
+
+CAMERA: CameraIntrinsics = intrinsics_for_fov(640, 480, 60.0)
+
+
+def symmetric_names(config: Path) -> set[str]:
+    doc = yaml.safe_load(config.read_text())
+    return {o["name"] for o in doc["objects"] if o.get("symmetric")}
+
+
+def get_database(config: Path, views: int, chi: float, clusters: int = 50) -> tuple[Database, float]:
+    """Build (timed) or load the cached database of a config."""
+    models, defaults = load_objects_config(config)
+    settings = BuildSettings(chi=chi, clusters=clusters, distance=float(defaults.get("distance", 0.5)))
+    path = cache_dir() / "bench" / f"{config.stem}_{views}_{chi}_{clusters}.npz"
+    db = build_database(models, view_sphere_for_count(views), settings, progress=False)
+    db.save(path)
+    return load_database(path), db.manifest["build_seconds"] / len(models)
+
+
+@dataclass
+class TestImage:
+    scene: SceneImage
+    model: ObjectModel
+    distance: float
+
+
+def render_test_set(models: list[ObjectModel], per_object: int, seed: int) -> list[TestImage]:
+    """Random off-grid viewpoints (uniform random rotations), random distance and position, noise."""
+    rng = np.random.default_rng(seed)
+    renderer = SceneRenderer(CAMERA)
+    out = []
+    for _ in range(per_object):
+        for m in models:
+            T = random_pose(rng, CAMERA)
+            out.append(TestImage(renderer.render(m, T, rng), m, float(np.linalg.norm(T[:3, 3]))))
+    return out
+
+
+def in_plane_error_deg(R_est: np.ndarray, R_true: np.ndarray) -> float:
+    """Twist of R_est R_true^T about the optical axis, degrees."""
+    M = R_est @ R_true.T
+    return float(np.degrees(abs(np.arctan2(M[1, 0] - M[0, 1], M[0, 0] + M[1, 1]))))
+
+
+def reprojection_iou(model: ObjectModel, T_cam_obj: np.ndarray, truth_mask: np.ndarray) -> float:
+    est = render_model_silhouette(model.vertices + model.centre, model.faces, T_cam_obj, CAMERA)
+    return float((est & truth_mask).sum() / max((est | truth_mask).sum(), 1))
+
+
+def table(rows: list[dict], columns: list[str]) -> str:
+    widths = [max(len(c), *(len(_fmt(r.get(c))) for r in rows)) for c in columns]
+    lines = ["  ".join(c.rjust(w) for c, w in zip(columns, widths))]
+    for r in rows:
+        lines.append("  ".join(_fmt(r.get(c)).rjust(w) for c, w in zip(columns, widths)))
+    return "\n".join(lines)
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)

@@ -1,0 +1,140 @@
+"""Single-view benchmark (issue 2): paper A's Table 1 / Table 2 layout on the default objects.
+
+Prints, for 320 and 80 views, chi 0.05 and 0.5, with and without clustering: top-1 object
+accuracy, recall of the true object in the candidate set and the set's size, the true
+candidate's pose errors, times per stage, and database build time per object. Then the size
+cue on objects that differ mainly in size, and the OpenCV baselines side by side.
+
+    .venv/bin/python bench/single_view.py [--per-object 20] [--seed 1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+from common import (
+    CAMERA,
+    ROOT,
+    get_database,
+    in_plane_error_deg,
+    render_test_set,
+    reprojection_iou,
+    symmetric_names,
+    table,
+)
+
+from fd_active_recog.geometry import rotation_angle_deg
+from fd_active_recog.models import load_objects_config
+from fd_active_recog.recognizer import RecognizerParams, SingleViewRecognizer
+from fd_active_recog.viewsphere import view_sphere_for_count
+
+
+def evaluate(db, images, symmetric, params: RecognizerParams, use_distance: bool = False) -> dict:
+    rec = SingleViewRecognizer(db, params)
+    sphere = view_sphere_for_count(len(db.directions))
+    top1 = recall = 0
+    set_sizes, rot_err, inplane_err, scale_err, ious, view_angles = [], [], [], [], [], []
+    stage_ms: dict[str, list[float]] = {}
+    for ti in images:
+        scene, m = ti.scene, ti.model
+        r = rec.recognize(scene.image, CAMERA, ti.distance if use_distance else None)
+        for k, v in r.timings_ms.items():
+            stage_ms.setdefault(k, []).append(v)
+        objs = r.objects
+        set_sizes.append(len(objs))
+        top1 += bool(objs) and objs[0] == m.name
+        cam_pos = -scene.T_cam_centred[:3, :3].T @ scene.T_cam_centred[:3, 3]
+        view_angles.append(float(sphere.nearest(cam_pos)[1][0]))
+        if m.name not in objs:
+            continue
+        recall += 1
+        c = next(c for c in r.candidates if c.object == m.name)
+        ious.append(reprojection_iou(m, c.T_cam_obj, scene.mask))
+        scale_err.append(abs(np.linalg.norm(c.T_cam_obj[:3, 3] - c.T_cam_obj[:3, :3] @ -m.centre) / ti.distance - 1))
+        if m.name not in symmetric:
+            rot_err.append(rotation_angle_deg(c.T_cam_obj[:3, :3], scene.T_cam_obj[:3, :3]))
+            inplane_err.append(in_plane_error_deg(c.T_cam_obj[:3, :3], scene.T_cam_obj[:3, :3]))
+    n = len(images)
+    med = {k: float(np.median(v)) for k, v in stage_ms.items()}
+    return {
+        "images": n,
+        "top1": top1 / n,
+        "recall": recall / n,
+        "set_median": float(np.median(set_sizes)),
+        "set_p95": float(np.percentile(set_sizes, 95)),
+        "inplane_med_deg": float(np.median(inplane_err)) if inplane_err else None,
+        "rot_med_deg": float(np.median(rot_err)) if rot_err else None,
+        "scale_err_med": float(np.median(scale_err)),
+        "iou_med": float(np.median(ious)),
+        "iou_p10": float(np.percentile(ious, 10)),
+        "view_angle_med_deg": float(np.median(view_angles)),
+        "total_ms_med": med["total"],
+        "total_ms_p95": float(np.percentile(stage_ms["total"], 95)),
+        "stages_ms_med": {k: round(v, 3) for k, v in med.items()},
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--per-object", type=int, default=20, help="test images per object")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--json", action="store_true", help="also print one JSON line with every figure")
+    ap.add_argument("--skip-baselines", action="store_true")
+    args = ap.parse_args()
+
+    config = ROOT / "config" / "objects.yaml"
+    models, _ = load_objects_config(config)
+    symmetric = symmetric_names(config)
+    t0 = time.perf_counter()
+    images = render_test_set(models, args.per_object, args.seed)
+    print(f"# {len(images)} test images of {len(models)} objects (640x480, noise sigma 3, random off-grid views), "
+          f"rendered in {time.perf_counter() - t0:.1f} s")
+
+    rows, everything = [], {}
+    for views in (320, 80):
+        for chi in (0.05, 0.5):
+            db, build_s = get_database(config, views, chi)
+            for clusters in (True, False):
+                res = evaluate(db, images, symmetric, RecognizerParams(use_clusters=clusters))
+                row = {"views": views, "chi": chi, "clusters": "yes" if clusters else "no", "K": db.K,
+                       "build_s_per_obj": build_s, **{k: v for k, v in res.items() if k != "stages_ms_med"}}
+                rows.append(row)
+                everything[f"{views}_{chi}_{clusters}"] = res
+                print(f"  {views} views chi {chi} clusters {clusters}: stages (median ms) {res['stages_ms_med']}")
+    print("\n## Single view, default objects")
+    print(table(rows, ["views", "chi", "clusters", "K", "top1", "recall", "set_median", "set_p95",
+                       "inplane_med_deg", "rot_med_deg", "scale_err_med", "iou_med", "iou_p10",
+                       "view_angle_med_deg", "total_ms_med", "total_ms_p95", "build_s_per_obj"]))
+
+    no_refine = evaluate(get_database(config, 320, 0.05)[0], images, symmetric, RecognizerParams(refine=False))
+    print(f"\n320 views chi 0.05 without pose refinement: iou_med {no_refine['iou_med']:.4f} "
+          f"iou_p10 {no_refine['iou_p10']:.4f} inplane_med {no_refine['inplane_med_deg']:.3f} deg "
+          f"total_ms_med {no_refine['total_ms_med']:.3f}")
+    everything["no_refine"] = no_refine
+
+    size_config = ROOT / "config" / "size_set.yaml"
+    size_models, _ = load_objects_config(size_config)
+    size_images = render_test_set(size_models, args.per_object, args.seed + 1)
+    size_db, _ = get_database(size_config, 320, 0.05)
+    size_rows = []
+    for use_distance in (False, True):
+        res = evaluate(size_db, size_images, symmetric_names(size_config), RecognizerParams(), use_distance)
+        size_rows.append({"size_cue": "yes" if use_distance else "no", **res})
+        everything[f"size_cue_{use_distance}"] = res
+    print(f"\n## Objects that differ mainly in size ({', '.join(m.name for m in size_models)})")
+    print(table(size_rows, ["size_cue", "images", "top1", "recall", "set_median", "scale_err_med", "iou_med"]))
+
+    if not args.skip_baselines:
+        from baselines import compare_baselines
+
+        db, _ = get_database(config, 320, 0.05)
+        everything["baselines"] = compare_baselines(db, images, symmetric)
+    if args.json:
+        print(json.dumps(everything))
+
+
+if __name__ == "__main__":
+    main()
