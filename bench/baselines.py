@@ -118,14 +118,15 @@ def compare_baselines(db, images, symmetric) -> dict:
     print(f"\n## Baselines ({n} images, {len(db.view_object)} database silhouettes)")
     rows = [
         {"identifier": "ours (8)+(10)", "top1": ours_top1 / n, "ms_per_image_med": float(np.median(ours_ms))},
-        {"identifier": "Hu moments, vectorised I1", "top1": hu_top1 / n, "ms_per_image_med": float(np.median(hu_vec_ms))},
+        {"identifier": "Hu moments, vectorised I1", "top1": hu_top1 / n,
+         "ms_per_image_med": float(np.median(hu_vec_ms))},
         {"identifier": "cv2.matchShapes loop", "top1": hu_top1 / n, "ms_per_image_med": float(np.median(hu_loop_ms))},
     ]
     print(table(rows, ["identifier", "top1", "ms_per_image_med"]))
     out = {"ours_top1": ours_top1 / n, "hu_top1": hu_top1 / n, "hu_db_seconds": hu_build,
            "ours_ms_med": float(np.median(ours_ms)), "hu_vectorised_ms_med": float(np.median(hu_vec_ms)),
            "matchshapes_loop_ms_med": float(np.median(hu_loop_ms))}
-    our_err = [angle_diff_deg(a, b) for a, b in zip(our_phi, truth_phi)]
+    our_err = [angle_diff_deg(a, b) for a, b in zip(our_phi, truth_phi, strict=False)]
     py = contrib_python()
     if py is not None and pairs_src:
         with tempfile.TemporaryDirectory() as tmp:
@@ -137,16 +138,22 @@ def compare_baselines(db, images, symmetric) -> dict:
             res = np.load(dst)
             cf_phi, cf_s = res["phi"], res["seconds"]
         # ContourFitting reports the angle with the opposite sense to ours: take the better sign.
-        errs = {sgn: [angle_diff_deg(sgn * np.degrees(p), t) for p, t in zip(cf_phi, truth_phi)] for sgn in (1, -1)}
+        errs = {
+            sgn: [angle_diff_deg(sgn * np.degrees(p), t) for p, t in zip(cf_phi, truth_phi, strict=False)]
+            for sgn in (1, -1)
+        }
         sgn = min(errs, key=lambda s: np.median(errs[s]))
         cf_err = errs[sgn]
         rows = [
             {"pose estimator": "ours (9)-(11) FFT", "inplane_err_med_deg": float(np.median(our_err)),
-             "inplane_err_p90_deg": float(np.percentile(our_err, 90)), "ms_per_candidate_med": 1e3 * float(np.median(our_pose_s))},
+             "inplane_err_p90_deg": float(np.percentile(our_err, 90)),
+             "ms_per_candidate_med": 1e3 * float(np.median(our_pose_s))},
             {"pose estimator": "ContourFitting", "inplane_err_med_deg": float(np.median(cf_err)),
-             "inplane_err_p90_deg": float(np.percentile(cf_err, 90)), "ms_per_candidate_med": 1e3 * float(np.median(cf_s))},
+             "inplane_err_p90_deg": float(np.percentile(cf_err, 90)),
+             "ms_per_candidate_med": 1e3 * float(np.median(cf_s))},
         ]
-        print(table(rows, ["pose estimator", "inplane_err_med_deg", "inplane_err_p90_deg", "ms_per_candidate_med"]))
+        print(table(rows, ["pose estimator", "inplane_err_med_deg", "inplane_err_p90_deg",
+                           "ms_per_candidate_med"]))
         ratio = float(np.median(cf_s) / np.median(our_pose_s))
         print(f"pose step speed-up vs ContourFitting: {ratio:.1f}x on {len(our_err)} pairs "
               f"(ContourFitting angle sign {sgn:+d})")

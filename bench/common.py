@@ -70,9 +70,9 @@ def reprojection_iou(model: ObjectModel, T_cam_obj: np.ndarray, truth_mask: np.n
 
 def table(rows: list[dict], columns: list[str]) -> str:
     widths = [max(len(c), *(len(_fmt(r.get(c))) for r in rows)) for c in columns]
-    lines = ["  ".join(c.rjust(w) for c, w in zip(columns, widths))]
+    lines = ["  ".join(c.rjust(w) for c, w in zip(columns, widths, strict=False))]
     for r in rows:
-        lines.append("  ".join(_fmt(r.get(c)).rjust(w) for c, w in zip(columns, widths)))
+        lines.append("  ".join(_fmt(r.get(c)).rjust(w) for c, w in zip(columns, widths, strict=False)))
     return "\n".join(lines)
 
 

@@ -15,7 +15,7 @@ src, dst = data["src"], data["dst"]
 n = src.shape[1]
 fit = cv2.ximgproc.createContourFitting(n, int(data["fd"]))
 phi, scale, secs = [], [], []
-for a, b in zip(src, dst):
+for a, b in zip(src, dst, strict=False):
     a32 = a.reshape(-1, 1, 2).astype(np.float32)
     b32 = b.reshape(-1, 1, 2).astype(np.float32)
     t = time.perf_counter()

@@ -12,6 +12,7 @@ import json
 import os
 import tempfile
 import time
+import warnings
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -287,7 +288,9 @@ def build_database(
     view_index = np.concatenate(rows_view)
     features = modulus_features(np.abs(S).astype(np.float64))
     n_clusters = min(settings.clusters, len(S))
-    prototypes, labels = kmeans2(features, n_clusters, minit="++", seed=settings.seed)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="One of the clusters is empty")  # dropped below
+        prototypes, labels = kmeans2(features, n_clusters, minit="++", seed=settings.seed)
     # Drop empty clusters and renumber so that clusters are contiguous slices.
     used = np.unique(labels)
     prototypes = prototypes[used]

@@ -1,0 +1,128 @@
+"""The command line: build-db and recognize, their output and their errors."""
+
+import json
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+import trimesh
+
+from fd_active_recog.cli import main
+from fd_active_recog.database import load_database
+
+
+@pytest.fixture(scope="module")
+def workspace(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cli")
+    trimesh.creation.box(extents=[0.1, 0.06, 0.04]).export(d / "brick.stl")
+    trimesh.creation.cone(radius=0.05, height=0.12).export(d / "cone.ply")
+    trimesh.creation.capsule(radius=0.03, height=0.1).export(d / "pill.obj")
+    assert main(["build-db", "--views", "80", "--chi", "0.5", "--quiet", "--out", str(d / "db.npz"),
+                 str(d / "brick.stl"), str(d / "cone.ply"), str(d / "pill.obj")]) == 0
+    assert main(["render-scenes", str(d / "brick.stl"), str(d / "cone.ply"), str(d / "pill.obj"),
+                 "--out", str(d / "scenes"), "--count", "6", "--seed", "3"]) == 0
+    return d
+
+
+def test_build_db_names_objects_by_stem(workspace, capsys):
+    db = load_database(workspace / "db.npz")
+    assert db.object_names == ["brick", "cone", "pill"]
+    assert len(db.directions) == 80
+
+
+def test_recognize_prints_one_json_line_per_image(workspace, capsys):
+    truth = json.loads((workspace / "scenes" / "ground_truth.json").read_text())
+    images = [str(workspace / "scenes" / t["image"]) for t in truth]
+    capsys.readouterr()
+    rc = main(["recognize", "--db", str(workspace / "db.npz"), "--camera-info",
+               str(workspace / "scenes" / "camera_info.yaml"), *images])
+    assert rc == 0
+    lines = [json.loads(s) for s in capsys.readouterr().out.splitlines()]
+    assert len(lines) == len(images)
+    right = 0
+    for line, t in zip(lines, truth, strict=True):
+        best = line["candidates"][0]
+        assert {"object", "score", "pose"} <= set(best)
+        assert np.array(best["pose"]["matrix"]).shape == (4, 4)
+        assert "total" in line["timings_ms"]
+        right += best["object"] == t["object"]
+        if best["object"] == t["object"]:
+            est, true = np.array(best["pose"]["matrix"]), np.array(t["T_cam_obj"])
+            assert np.linalg.norm(est[:3, 3] - true[:3, 3]) < 0.03
+    assert right >= 5
+
+
+def test_distance_option_turns_on_the_size_cue(workspace, capsys):
+    truth = json.loads((workspace / "scenes" / "ground_truth.json").read_text())[0]
+    d = float(np.linalg.norm(np.array(truth["T_cam_obj"])[:3, 3]))
+    capsys.readouterr()
+    cam = str(workspace / "scenes" / "camera_info.yaml")
+    main(["recognize", "--db", str(workspace / "db.npz"), "--camera-info", cam,
+          "--distance", str(d), str(workspace / "scenes" / truth["image"])])
+    line = json.loads(capsys.readouterr().out)
+    assert line["candidates"][0]["size_ratio"] is not None
+
+
+def test_bad_inputs_give_one_line_errors(workspace, tmp_path, capsys):
+    cam = str(workspace / "scenes" / "camera_info.yaml")
+    db = str(workspace / "db.npz")
+    (tmp_path / "broken.npz").write_bytes(b"PK\x03\x04garbage")
+    cases = [
+        ["recognize", "--db", str(tmp_path / "missing.npz"), "--camera-info", cam, "x.png"],
+        ["recognize", "--db", str(tmp_path / "broken.npz"), "--camera-info", cam, "x.png"],
+        ["recognize", "--db", db, "--camera-info", str(tmp_path / "none.yaml"), "x.png"],
+        ["build-db", "--views", "81", "--out", str(tmp_path / "o.npz"), str(workspace / "brick.stl")],
+        ["build-db", "--out", str(tmp_path / "o.npz"), str(tmp_path / "nope.obj")],
+        ["build-db", "--out", str(tmp_path / "o.npz")],
+    ]
+    for args in cases:
+        capsys.readouterr()
+        assert main(args) == 2, args
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("fd-active-recog: error:") and "\n" not in err and "Traceback" not in err
+
+
+def test_unreadable_and_mismatched_images_are_reported_per_image(workspace, tmp_path, capsys):
+    (tmp_path / "junk.png").write_bytes(b"not a png")
+    cv2.imwrite(str(tmp_path / "small.png"), np.zeros((100, 100, 3), np.uint8))
+    cv2.imwrite(str(tmp_path / "empty.png"), np.full((480, 640, 3), 50, np.uint8))
+    capsys.readouterr()
+    rc = main(["recognize", "--db", str(workspace / "db.npz"), "--camera-info",
+               str(workspace / "scenes" / "camera_info.yaml"),
+               str(tmp_path / "junk.png"), str(tmp_path / "small.png"), str(tmp_path / "empty.png")])
+    lines = [json.loads(s) for s in capsys.readouterr().out.splitlines()]
+    assert rc == 1 and len(lines) == 3
+    assert "cannot decode" in lines[0]["error"]
+    assert "camera_info says" in lines[1]["error"]
+    assert lines[2]["flags"]["no_object"] and lines[2]["candidates"] == []
+
+
+def test_rebuild_failure_keeps_the_old_database(workspace, tmp_path):
+    out = tmp_path / "db.npz"
+    assert main(["build-db", "--views", "20", "--quiet", "--out", str(out), str(workspace / "brick.stl")]) == 0
+    before = out.read_bytes()
+    assert main(["build-db", "--views", "20", "--quiet", "--out", str(out), str(tmp_path / "missing.stl")]) == 2
+    assert out.read_bytes() == before
+
+
+def test_help_of_every_command():
+    for cmd in ([], ["build-db"], ["recognize"], ["render-scenes"], ["demo"]):
+        out = subprocess.run([sys.executable, "-m", "fd_active_recog.cli", *cmd, "--help"], capture_output=True,
+                             text=True)
+        assert out.returncode == 0 and "usage:" in out.stdout
+
+
+def test_parameter_file_matches_the_defaults_and_bad_keys_fail(tmp_path):
+    from fd_active_recog.cli import load_recognizer_params
+    from fd_active_recog.errors import ConfigError
+    from fd_active_recog.recognizer import RecognizerParams
+
+    assert load_recognizer_params("config/recognizer.yaml") == RecognizerParams()
+    (tmp_path / "p.yaml").write_text("recognizer: {fine_ratio: 0.5}")
+    with pytest.raises(ConfigError):
+        load_recognizer_params(str(tmp_path / "p.yaml"))
+    (tmp_path / "q.yaml").write_text("recognizer: {no_such_key: 1}")
+    with pytest.raises(ConfigError, match="unknown"):
+        load_recognizer_params(str(tmp_path / "q.yaml"))

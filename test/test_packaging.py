@@ -1,0 +1,49 @@
+"""The ament_python package: colcon build installs the executables where `ros2 run` finds them."""
+
+import os
+import shutil
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_package_xml_declares_format_3_and_dependencies():
+    root = ET.parse(ROOT / "package.xml").getroot()
+    assert root.get("format") == "3"
+    assert root.findtext("name") == "fd_active_recog"
+    deps = {e.text for e in root.iter() if e.tag.endswith("depend")}
+    assert {"rclpy", "std_srvs", "sensor_msgs", "geometry_msgs", "python3-numpy", "python3-pytest"} <= deps
+    assert root.find("export/build_type").text == "ament_python"
+
+
+def test_colcon_build_installs_executables(tmp_path):
+    colcon = shutil.which("colcon") or str(Path(sys.executable).with_name("colcon"))
+    if not Path(colcon).exists():
+        pytest.fail("colcon is not installed (./run.sh setup installs it)")
+    src = tmp_path / "src" / "fd_active_recog"
+    shutil.copytree(
+        ROOT, src,
+        ignore=shutil.ignore_patterns(".venv", ".git", "build", "install", "log", "*.egg-info", "__pycache__"),
+    )
+    env = {k: v for k, v in os.environ.items() if not k.startswith("COLCON")}
+    subprocess.run(
+        [colcon, "--log-base", str(tmp_path / "log"), "build", "--base-paths", str(tmp_path / "src"),
+         "--build-base", str(tmp_path / "build"), "--install-base", str(tmp_path / "install")],
+        check=True, cwd=tmp_path, env=env, capture_output=True, timeout=300,
+    )
+    prefix = tmp_path / "install" / "fd_active_recog"
+    exe = prefix / "lib" / "fd_active_recog" / "fd-active-recog"
+    assert exe.is_file() and os.access(exe, os.X_OK)
+    assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / "fd_active_recog").is_file()
+    assert (prefix / "share" / "fd_active_recog" / "config" / "objects.yaml").is_file()
+    site = next(prefix.glob("lib/python3*/site-packages"))
+    out = subprocess.run(
+        [str(exe), "build-db", "--help"], env={**env, "PYTHONPATH": str(site)}, capture_output=True, text=True,
+        check=True, cwd=tmp_path,
+    )
+    assert "--views" in out.stdout
