@@ -132,7 +132,8 @@ def compare_baselines(db, images, symmetric) -> dict:
         with tempfile.TemporaryDirectory() as tmp:
             src = Path(tmp) / "in.npz"
             dst = Path(tmp) / "out.npz"
-            np.savez(src, src=np.array(pairs_src), dst=np.array(pairs_dst), fd=np.int64(2 * db.K))
+            fd = np.int64(min(db.K, db.n_samples // 2 - 1))  # ContourFitting allows at most N/2 - 1
+            np.savez(src, src=np.array(pairs_src), dst=np.array(pairs_dst), fd=fd)
             worker = Path(__file__).with_name("contour_fitting_worker.py")
             subprocess.run([str(py), str(worker), str(src), str(dst)], check=True)
             res = np.load(dst)

@@ -83,6 +83,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--json", action="store_true", help="also print one JSON line with every figure")
     ap.add_argument("--skip-baselines", action="store_true")
+    ap.add_argument("--only-baselines", action="store_true")
     args = ap.parse_args()
 
     config = ROOT / "config" / "objects.yaml"
@@ -94,6 +95,11 @@ def main() -> None:
           f"rendered in {time.perf_counter() - t0:.1f} s")
 
     rows, everything = [], {}
+    if args.only_baselines:
+        from baselines import compare_baselines
+
+        compare_baselines(get_database(config, 320, 0.05)[0], images, symmetric)
+        return
     for views in (320, 80):
         for chi in (0.05, 0.5):
             db, build_s = get_database(config, views, chi)
