@@ -19,8 +19,13 @@ install_system() {
   if [ ${#missing[@]} -gt 0 ]; then
     if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
       echo "installing system packages: ${missing[*]}" >&2
-      DEBIAN_FRONTEND=noninteractive apt-get update -qq
-      DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+      # Wait for another apt run rather than fail; rendering needs only one of EGL/OSMesa,
+      # so a failed install is a warning here and a clear error later if nothing renders.
+      if ! { DEBIAN_FRONTEND=noninteractive apt-get -o DPkg::Lock::Timeout=300 update -qq &&
+             DEBIAN_FRONTEND=noninteractive apt-get -o DPkg::Lock::Timeout=300 install -y -qq \
+               --no-install-recommends "${missing[@]}" >/dev/null; }; then
+        echo "warning: could not install ${missing[*]}" >&2
+      fi
     else
       echo "warning: missing system packages ${missing[*]} (run as root, or apt-get install them)" >&2
     fi
