@@ -10,6 +10,7 @@ import numpy as np
 import yaml
 
 from .errors import CameraInfoError
+from .yamlfile import read_yaml
 
 SUPPORTED_DISTORTION = ("plumb_bob", "rational_polynomial", "none", "")
 
@@ -125,14 +126,7 @@ def intrinsics_from_dict(doc: dict) -> CameraIntrinsics:
 
 def load_camera_info(path: str | Path) -> CameraIntrinsics:
     """Read a ROS camera_info YAML file."""
-    p = Path(path)
-    if not p.is_file():
-        raise CameraInfoError(f"camera_info file not found: {p}")
-    try:
-        doc = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        raise CameraInfoError(f"camera_info {p} is not valid YAML: {exc}") from None
-    return intrinsics_from_dict(doc)
+    return intrinsics_from_dict(read_yaml(path, CameraInfoError, "camera_info file"))
 
 
 def intrinsics_for_fov(width: int, height: int, hfov_deg: float) -> CameraIntrinsics:

@@ -11,7 +11,6 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import yaml
 
 from .camera import CameraIntrinsics, intrinsics_for_fov, load_camera_info
 from .contour import validate_image
@@ -20,6 +19,7 @@ from .errors import ConfigError, FdError, ImageError
 from .models import ObjectModel, load_mesh_model, load_objects_config
 from .recognizer import RecognizerParams, SingleViewRecognizer
 from .viewsphere import view_sphere_for_count
+from .yamlfile import read_yaml
 
 PACKAGE_ROOT = Path(__file__).resolve().parent.parent
 
@@ -128,13 +128,9 @@ def load_recognizer_params(path: str | None) -> RecognizerParams:
     """Recognizer parameters from a YAML file (`recognizer:` block or a bare mapping)."""
     if not path:
         return RecognizerParams()
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"parameter file not found: {p}")
-    try:
-        doc = yaml.safe_load(p.read_text()) or {}
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{p} is not valid YAML: {exc}") from None
+    doc = read_yaml(path, ConfigError, "parameter file") or {}
+    if not isinstance(doc, dict):
+        raise ConfigError(f"parameter file {path} must hold a mapping")
     return RecognizerParams.from_dict(doc.get("recognizer", doc))
 
 

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
-import yaml
 
 from .errors import ConfigError, MeshError
+from .yamlfile import read_yaml
 
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".dae", ".glb", ".gltf")
 UP_AXES = {
@@ -182,12 +182,7 @@ def _model_from_entry(entry: dict, base: Path) -> ObjectModel:
 def load_objects_config(path: str | Path) -> tuple[list[ObjectModel], dict]:
     """Models listed in an objects YAML file, and its optional `database` settings block."""
     p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"objects config not found: {p}")
-    try:
-        doc = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{p} is not valid YAML: {exc}") from None
+    doc = read_yaml(p, ConfigError, "objects config")
     if not isinstance(doc, dict) or not isinstance(doc.get("objects"), list) or not doc["objects"]:
         raise ConfigError(f"{p}: expected a mapping with a non-empty 'objects' list")
     models = [_model_from_entry(e, p.parent) for e in doc["objects"]]
