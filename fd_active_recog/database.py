@@ -287,7 +287,8 @@ def build_database(
     view_object = np.concatenate(rows_obj)
     view_index = np.concatenate(rows_view)
     features = modulus_features(np.abs(S).astype(np.float64))
-    n_clusters = min(settings.clusters, len(S))
+    # k-means++ needs at least as many distinct points as clusters (symmetric objects repeat views).
+    n_clusters = min(settings.clusters, len(np.unique(features.round(12), axis=0)))
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="One of the clusters is empty")  # dropped below
         prototypes, labels = kmeans2(features, n_clusters, minit="++", seed=settings.seed)
