@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -214,7 +214,8 @@ class SingleViewRecognizer:
                 return ViewResult([], {}, False, timer.done(), scene_Zh=Zh, error="no object of a plausible size")
         limit = p.identify_ratio * J.min() + p.identify_floor
         pick = np.nonzero(J <= limit)[0]
-        pick = self._diverse(pick[np.argsort(J[pick])], db.view_object[rows[pick[np.argsort(J[pick])]]])
+        pick = pick[np.argsort(J[pick])]
+        pick = self._diverse(pick, db.view_object[rows[pick]])
         cand_rows, cand_J = rows[pick], J[pick]
         timer.lap("identification")
 
@@ -355,7 +356,3 @@ class SingleViewRecognizer:
         R0 = candidates[0].T_cam_obj[:3, :3]
         return any(rotation_angle_deg(R0, c.T_cam_obj[:3, :3]) > self.params.pose_class_deg for c in candidates[1:])
 
-
-def params_dict(params: RecognizerParams) -> dict:
-    """Parameters as a plain mapping, for manifests and logs."""
-    return asdict(params)
