@@ -43,20 +43,25 @@ def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     b2 = b2 / np.linalg.norm(b2, axis=1, keepdims=True)
     a2, b2 = np.broadcast_arrays(a2, b2)
     v = np.cross(a2, b2)
-    c = np.einsum("ij,ij->i", a2, b2)
-    vx = np.zeros((len(v), 3, 3))
-    vx[:, 0, 1], vx[:, 0, 2], vx[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
-    vx = vx - np.transpose(vx, (0, 2, 1))
-    near_anti = c < -1.0 + 1e-9
-    scale = 1.0 / np.where(near_anti, 1.0, 1.0 + c)
-    R = np.eye(3) + vx + (vx @ vx) * scale[:, None, None]
-    if np.any(near_anti):
-        # Antiparallel: a half turn about any axis orthogonal to a.
-        for i in np.nonzero(near_anti)[0]:
-            ortho = np.cross(a2[i], [1.0, 0.0, 0.0])
-            if np.linalg.norm(ortho) < 1e-6:
-                ortho = np.cross(a2[i], [0.0, 1.0, 0.0])
-            R[i] = Rotation.from_rotvec(np.pi * ortho / np.linalg.norm(ortho)).as_matrix()
+    sin = np.linalg.norm(v, axis=1)
+    cos = np.einsum("ij,ij->i", a2, b2)
+    # Axis-angle form, well conditioned up to (but excluding) exactly opposite vectors.
+    axis = np.zeros_like(v)
+    ok = sin > 1e-12
+    axis[ok] = v[ok] / sin[ok, None]
+    opposite = ~ok & (cos < 0)
+    for i in np.nonzero(opposite)[0]:
+        ortho = np.cross(a2[i], [1.0, 0.0, 0.0])
+        if np.linalg.norm(ortho) < 1e-6:
+            ortho = np.cross(a2[i], [0.0, 1.0, 0.0])
+        axis[i] = ortho / np.linalg.norm(ortho)
+    angle = np.arctan2(sin, cos)
+    angle[~ok & ~opposite] = 0.0
+    angle[opposite] = np.pi
+    K = np.zeros((len(v), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
+    K = K - np.transpose(K, (0, 2, 1))
+    R = np.eye(3) + np.sin(angle)[:, None, None] * K + (1.0 - np.cos(angle))[:, None, None] * (K @ K)
     return R[0] if np.ndim(a) == 1 and np.ndim(b) == 1 else R
 
 
