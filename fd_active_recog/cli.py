@@ -95,7 +95,7 @@ def build_or_reuse(config: Path, out: Path, views: int | None = None, progress: 
                 return db
         except FdError:
             pass
-    db = build_database(models, view_sphere_for_count(views), settings, progress=progress)
+    db = build_database(models, view_sphere_for_count(views), settings, progress=progress, workers=os.cpu_count() or 1)
     db.save(out)
     return db
 
@@ -107,7 +107,9 @@ def cmd_build_db(args: argparse.Namespace) -> int:
     sphere = view_sphere_for_count(views)
     settings = _settings_from(args, defaults)
     t0 = time.perf_counter()
-    db = build_database(models, sphere, settings, progress=not args.quiet)
+    if args.workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {args.workers}")
+    db = build_database(models, sphere, settings, progress=not args.quiet, workers=args.workers)
     db.save(args.out)
     elapsed = time.perf_counter() - t0
     summary = {
@@ -243,6 +245,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--image-size", type=int, help="render image size in pixels (default 400)")
     b.add_argument("--n-samples", type=int, help="contour samples N, a power of two (default 512)")
     b.add_argument("--seed", type=int, help="k-means seed (default 0)")
+    b.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="render processes (default: all cores)")
     b.add_argument("--quiet", action="store_true", help="no progress bar")
     b.set_defaults(func=cmd_build_db)
 

@@ -86,38 +86,77 @@ def validate_image(image: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(out)
 
 
-def segment(image: np.ndarray, params: SegmentationParams = SegmentationParams()) -> np.ndarray:
-    """Binary object mask (H, W) uint8 of a uint8 grey or colour image."""
-    img = validate_image(image)
-    if params.blur_sigma > 0:
-        # A 3x3 kernel is enough for sigma <= 1 and several times cheaper than the automatic size.
-        ksize = (3, 3) if params.blur_sigma <= 1.0 else (0, 0)
-        img = cv2.GaussianBlur(img, ksize, params.blur_sigma)
+def _score_function(img: np.ndarray, params: SegmentationParams):
+    """Per-pixel foreground score (uint8, higher = object) for the chosen method, fitted on `img`."""
     if params.method == "border":
         pix = img if img.ndim == 3 else img[:, :, None]
         border = np.concatenate([pix[0], pix[-1], pix[:, 0], pix[:, -1]])
         background = np.median(border, axis=0)
         # |value - background| per channel as a lookup table: far faster than array arithmetic.
         lut = np.abs(np.arange(256)[:, None] - background[None, :]).clip(0, 255).astype(np.uint8)
-        if img.ndim == 3:
-            diff = cv2.LUT(img, lut.reshape(1, 256, 3))
-            channels = cv2.split(diff)
-            distance = cv2.max(cv2.max(channels[0], channels[1]), channels[2])
-        else:
-            distance = cv2.LUT(img, lut[:, 0])
-        otsu, _ = cv2.threshold(distance, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
-        _, mask = cv2.threshold(distance, max(otsu, params.min_contrast), 1, cv2.THRESH_BINARY)
-    else:
-        grey = img if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
-        if params.method == "otsu":
-            _, mask = cv2.threshold(grey, 0, 1, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
-        else:
-            mask = (grey > params.threshold).astype(np.uint8)
-        if params.dark_object:
-            mask = 1 - mask
+        lut3 = lut.reshape(1, 256, -1)
+
+        def score(x: np.ndarray) -> np.ndarray:
+            if x.ndim == 3:
+                channels = cv2.split(cv2.LUT(x, lut3))
+                return cv2.max(cv2.max(channels[0], channels[1]), channels[2])
+            return cv2.LUT(x, lut[:, 0])
+
+        return score
+    invert = params.dark_object
+
+    def grey_score(x: np.ndarray) -> np.ndarray:
+        grey = x if x.ndim == 2 else cv2.cvtColor(x, cv2.COLOR_RGB2GRAY)
+        return 255 - grey if invert else grey
+
+    return grey_score
+
+
+def _threshold(score: np.ndarray, params: SegmentationParams) -> float:
+    if params.method == "fixed":
+        return 255.0 - params.threshold if params.dark_object else params.threshold
+    otsu, _ = cv2.threshold(score, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    return max(otsu, params.min_contrast) if params.method == "border" else otsu
+
+
+def _mask(img: np.ndarray, score_fn, threshold: float, params: SegmentationParams, blur: bool) -> np.ndarray:
+    if blur and params.blur_sigma > 0:
+        # A 3x3 kernel is enough for sigma <= 1 and several times cheaper than the automatic size.
+        ksize = (3, 3) if params.blur_sigma <= 1.0 else (0, 0)
+        img = cv2.GaussianBlur(img, ksize, params.blur_sigma)
+    _, mask = cv2.threshold(score_fn(img), threshold, 1, cv2.THRESH_BINARY)
     if params.open_radius > 0:
         k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * params.open_radius + 1,) * 2)
         mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, k)
+    return mask
+
+
+def segment(image: np.ndarray, params: SegmentationParams = SegmentationParams()) -> np.ndarray:
+    """Binary object mask (H, W) uint8 of a uint8 grey or colour image.
+
+    Coarse to fine: the background model, the threshold and the object's bounding box come
+    from a half-size image (area averaging filters it too); the mask is then made at full
+    resolution inside that box only, so the cost follows the object rather than the image.
+    """
+    img = validate_image(image)
+    h, w = img.shape[:2]
+    if min(h, w) < 128:
+        score_fn = _score_function(img, params)
+        blurred = cv2.GaussianBlur(img, (3, 3), params.blur_sigma) if params.blur_sigma > 0 else img
+        return _mask(img, score_fn, _threshold(score_fn(blurred), params), params, blur=True)
+    small = cv2.resize(img, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+    score_fn = _score_function(small, params)
+    threshold = _threshold(score_fn(small), params)
+    coarse = _mask(small, score_fn, threshold, params, blur=False)
+    rows = np.flatnonzero(coarse.any(axis=1))
+    mask = np.zeros((h, w), np.uint8)
+    if len(rows) == 0:
+        return mask
+    cols = np.flatnonzero(coarse.any(axis=0))
+    pad = 4 + params.open_radius
+    r0, r1 = max(2 * rows[0] - pad, 0), min(2 * rows[-1] + 2 + pad, h)
+    c0, c1 = max(2 * cols[0] - pad, 0), min(2 * cols[-1] + 2 + pad, w)
+    mask[r0:r1, c0:c1] = _mask(img[r0:r1, c0:c1], score_fn, threshold, params, blur=True)
     return mask
 
 

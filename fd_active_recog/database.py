@@ -8,7 +8,9 @@ interrupted build never destroys the previous database.
 
 from __future__ import annotations
 
+import functools
 import json
+import multiprocessing
 import os
 import tempfile
 import time
@@ -218,6 +220,7 @@ def render_setup(model: ObjectModel, settings: BuildSettings) -> tuple[CameraInt
 
 
 def _object_views(model: ObjectModel, sphere: ViewSphere, settings: BuildSettings) -> dict:
+    t0 = time.perf_counter()
     cam, d = render_setup(model, settings)
     R_obj_cam = sphere.camera_rotations()
     n = settings.n_samples
@@ -234,64 +237,46 @@ def _object_views(model: ObjectModel, sphere: ViewSphere, settings: BuildSetting
         Z.append(fourier_descriptors(cam.normalize(contour.points)))
     Z = np.asarray(Z)
     valid = np.asarray(valid)
-    return {"Z": Z, "valid": valid, "camera": cam, "distance": d}
+    return {"Z": Z, "valid": valid, "camera": cam, "distance": d, "seconds": time.perf_counter() - t0}
 
 
-def build_database(
-    models: list[ObjectModel],
-    sphere: ViewSphere,
-    settings: BuildSettings = BuildSettings(),
-    progress: bool = True,
-) -> Database:
-    """Render every viewpoint of every model and build descriptors and clusters."""
-    if not models:
-        raise ConfigError("no objects to build a database from")
-    names = [m.name for m in models]
-    if len(set(names)) != len(names):
-        raise ConfigError(f"object names must be unique, got {names}")
+def _object_rows(index: int, model: ObjectModel, out: dict, settings: BuildSettings) -> dict:
+    """One object's valid views as database rows, with its manifest entry."""
+    idx = np.nonzero(out["valid"])[0]
+    if len(idx) == 0:
+        raise ConfigError(f"{model.name}: no view produced a silhouette (is the mesh flat or empty?)")
+    Z = out["Z"][idx]
+    cam = out["camera"]
     n = settings.n_samples
-    rows_Z, rows_obj, rows_view, rows_K, objects = [], [], [], [], []
-    started = time.perf_counter()
-    for i, model in enumerate(tqdm(models, desc="rendering views", unit="object", disable=not progress)):
-        t0 = time.perf_counter()
-        out = _object_views(model, sphere, settings)
-        idx = np.nonzero(out["valid"])[0]
-        if len(idx) == 0:
-            raise ConfigError(f"{model.name}: no view produced a silhouette (is the mesh flat or empty?)")
-        Z = out["Z"][idx]
-        cam = out["camera"]
-        rows_Z.append(Z)
-        rows_obj.append(np.full(len(idx), i, dtype=np.int32))
-        rows_view.append(idx.astype(np.int32))
-        rows_K.append(select_K(np.where(np.arange(n) == 0, 0, Z), settings.chi, scale=cam.fx))
-        objects.append(
-            {
-                "name": model.name,
-                "source": model.source,
-                "mesh_hash": model.mesh_hash,
-                "centre": model.centre.tolist(),
-                "radius": model.radius,
-                "extents": model.extents.tolist(),
-                "distance": out["distance"],
-                "camera": cam.to_dict(),
-                "invalid_views": int((~out["valid"]).sum()),
-                "build_seconds": time.perf_counter() - t0,
-            }
-        )
-    Z = np.concatenate(rows_Z)
-    K_view = np.concatenate(rows_K)
-    K = int(min(K_view.max(), n // 2 - 1))
-    idx = kept_indices(n, K)
-    S = Z[:, idx].astype(np.complex64)
-    centroid = Z[:, 0] / n
-    view_object = np.concatenate(rows_obj)
-    view_index = np.concatenate(rows_view)
-    features = modulus_features(np.abs(S).astype(np.float64))
+    return {
+        "Z": Z,
+        "object": np.full(len(idx), index, dtype=np.int32),
+        "view": idx.astype(np.int32),
+        "K": select_K(np.where(np.arange(n) == 0, 0, Z), settings.chi, scale=cam.fx),
+        "manifest": {
+            "name": model.name,
+            "source": model.source,
+            "mesh_hash": model.mesh_hash,
+            "centre": model.centre.tolist(),
+            "radius": model.radius,
+            "extents": model.extents.tolist(),
+            "distance": out["distance"],
+            "camera": cam.to_dict(),
+            "invalid_views": int((~out["valid"]).sum()),
+            "build_seconds": out["seconds"],
+        },
+    }
+
+
+def cluster_views(
+    features: np.ndarray, clusters: int, seed: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """k-means on the 3-modulus features: view order by cluster, labels, prototypes, radii, slices."""
     # k-means++ needs at least as many distinct points as clusters (symmetric objects repeat views).
-    n_clusters = min(settings.clusters, len(np.unique(features.round(12), axis=0)))
+    n_clusters = min(clusters, len(np.unique(features.round(12), axis=0)))
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="One of the clusters is empty")  # dropped below
-        prototypes, labels = kmeans2(features, n_clusters, minit="++", seed=settings.seed)
+        prototypes, labels = kmeans2(features, n_clusters, minit="++", seed=seed)
     # Drop empty clusters and renumber so that clusters are contiguous slices.
     used = np.unique(labels)
     prototypes = prototypes[used]
@@ -302,6 +287,66 @@ def build_database(
     radii = np.zeros(len(prototypes))
     np.maximum.at(radii, labels, dist)
     cluster_start = np.searchsorted(labels, np.arange(len(prototypes) + 1))
+    return order, labels, prototypes, radii, cluster_start
+
+
+def recluster(db: Database, clusters: int, seed: int = 0) -> Database:
+    """The same database with its views clustered anew into `clusters` k-means clusters."""
+    order, labels, prototypes, radii, cluster_start = cluster_views(db.features, clusters, seed)
+    manifest = json.loads(json.dumps(db.manifest))
+    manifest["settings"].update(clusters=clusters, seed=seed)
+    return Database(
+        manifest=manifest,
+        directions=db.directions,
+        neighbours=db.neighbours,
+        view_object=db.view_object[order],
+        view_index=db.view_index[order],
+        S=db.S[order],
+        centroid=db.centroid[order],
+        K_view=db.K_view[order],
+        features=db.features[order],
+        cluster=labels.astype(np.int32),
+        prototypes=prototypes,
+        radii=radii,
+        cluster_start=cluster_start.astype(np.int64),
+    )
+
+
+def build_database(
+    models: list[ObjectModel],
+    sphere: ViewSphere,
+    settings: BuildSettings = BuildSettings(),
+    progress: bool = True,
+    workers: int = 1,
+) -> Database:
+    """Render every viewpoint of every model and build descriptors and clusters (`workers` processes)."""
+    if not models:
+        raise ConfigError("no objects to build a database from")
+    names = [m.name for m in models]
+    if len(set(names)) != len(names):
+        raise ConfigError(f"object names must be unique, got {names}")
+    n = settings.n_samples
+    started = time.perf_counter()
+    render = functools.partial(_object_views, sphere=sphere, settings=settings)
+    pool = multiprocessing.get_context("fork").Pool(workers) if workers > 1 else None
+    try:
+        views = pool.imap(render, models) if pool else map(render, models)
+        bar = tqdm(views, total=len(models), desc="rendering views", unit="object", disable=not progress)
+        per_object = [_object_rows(i, m, out, settings) for i, (m, out) in enumerate(zip(models, bar, strict=False))]
+    finally:
+        if pool:
+            pool.terminate()
+    objects = [r["manifest"] for r in per_object]
+    Z = np.concatenate([r["Z"] for r in per_object])
+    K_view = np.concatenate([r["K"] for r in per_object])
+    K = int(min(K_view.max(), n // 2 - 1))
+    idx = kept_indices(n, K)
+    S = Z[:, idx].astype(np.complex64)
+    centroid = Z[:, 0] / n
+    view_object = np.concatenate([r["object"] for r in per_object])
+    view_index = np.concatenate([r["view"] for r in per_object])
+    features = modulus_features(np.abs(S).astype(np.float64))
+    order, labels, prototypes, radii, cluster_start = cluster_views(features, settings.clusters, settings.seed)
     manifest = {
         "format": FORMAT_NAME,
         "format_version": FORMAT_VERSION,

@@ -70,7 +70,8 @@ def resolve_mesh_path(spec: str, base: Path | None = None) -> Path:
     return p
 
 
-def _load_trimesh(path: Path) -> trimesh.Trimesh:
+def load_trimesh(path: Path) -> trimesh.Trimesh:
+    """Triangles of a mesh file (any format trimesh reads); MeshError when there are none."""
     if not path.is_file():
         raise MeshError(f"mesh file not found: {path}")
     if path.suffix.lower() not in MESH_SUFFIXES:
@@ -158,7 +159,7 @@ def build_model(
 def load_mesh_model(path: str | Path, scale: float | None = None, up_axis: str = "z") -> ObjectModel:
     """Model from a mesh file in metres, named by its file stem."""
     p = Path(path)
-    return build_model(p.stem, _load_trimesh(p), str(p), scale=scale, up_axis=up_axis)
+    return build_model(p.stem, load_trimesh(p), str(p), scale=scale, up_axis=up_axis)
 
 
 def _model_from_entry(entry: dict, base: Path) -> ObjectModel:
@@ -175,7 +176,7 @@ def _model_from_entry(entry: dict, base: Path) -> ObjectModel:
         return build_model(name, mesh, f"primitive:{kind}", **common)
     if "mesh" in entry:
         path = resolve_mesh_path(str(entry["mesh"]), base)
-        return build_model(name, _load_trimesh(path), str(entry["mesh"]), **common)
+        return build_model(name, load_trimesh(path), str(entry["mesh"]), **common)
     raise ConfigError(f"{name}: give either 'mesh' or 'primitive'")
 
 

@@ -6,14 +6,13 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from .camera import CameraIntrinsics
 from .contour import ContourResult, SegmentationParams, extract_contour, resample_closed
 from .database import Database
 from .descriptors import fourier_descriptors, modulus_features
 from .errors import ConfigError
-from .geometry import make_transform, rot_z, rotation_angle_deg, rotation_between
+from .geometry import rot_z, rotation_angle_deg, rotation_between
 from .match import discriminate, identify, pose_search
 
 
@@ -159,6 +158,14 @@ def scene_contour(polygon_px: np.ndarray, camera: CameraIntrinsics, n: int) -> S
     return SceneContour(fourier_descriptors(resample_closed(xy_v, n)), R_cam_vcam)
 
 
+def chordal_mean(rotations: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Weighted chordal L2 mean of rotation matrices: the weighted sum projected onto SO(3)."""
+    M = np.einsum("n,nij->ij", weights, rotations)
+    U, _, Vt = np.linalg.svd(M)
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
+    return U @ D @ Vt
+
+
 class SingleViewRecognizer:
     """Recognises one image against a database; stateless between calls."""
 
@@ -239,35 +246,36 @@ class SingleViewRecognizer:
         order = order[keep][: p.max_candidates]
         timer.lap("pose")
 
-        candidates = []
-        refined_objects = 0
-        seen_objects: set[int] = set()
-        for i in order:
-            row = int(cand_rows[i])
-            o = int(obj[i])
-            R_vcam_obj = rot_z(np.angle(q[i])) @ self.R_dbcam_obj[db.view_index[row]]
-            lam_i = float(lam[i])
-            centre = complex(scene.Z[0] / db.n_samples - q[i] * db.centroid[row])
-            if p.refine and o not in seen_objects and refined_objects < p.refine_objects:
-                R_vcam_obj, lam_i, centre = self._refine(row, Zh, scene, R_vcam_obj, float(f[i]), lam_i, centre)
-                refined_objects += 1
-            seen_objects.add(o)
-            T = self._pose(scene.R_cam_vcam, R_vcam_obj, lam_i, centre, o)
-            candidates.append(
-                Candidate(
-                    object=db.object_names[o],
-                    object_index=o,
-                    view=int(db.view_index[row]),
-                    score=float(f[i]),
-                    cost=float(cost[i]),
-                    J=float(cand_J[i]),
-                    lambda_=lam_i,
-                    phi=float(np.angle(q[i])),
-                    delta=float(delta[i]),
-                    size_ratio=None if size_ratio is None else float(size_ratio[i]),
-                    T_cam_obj=T,
+        rows_out = cand_rows[order]
+        q_out = q[order]
+        R_vcam_obj = rot_z(np.angle(q_out)) @ self.R_dbcam_obj[db.view_index[rows_out]]
+        lam_out = lam[order].astype(np.float64)
+        centre_out = scene.Z[0] / db.n_samples - q_out * db.centroid[rows_out]
+        if p.refine:
+            # The best view of each of the leading objects is blended with its neighbours.
+            obj_out = obj[order]
+            _, first = np.unique(obj_out, return_index=True)
+            for j in np.sort(first)[: p.refine_objects]:
+                R_vcam_obj[j], lam_out[j], centre_out[j] = self._refine(
+                    int(rows_out[j]), Zh, scene, R_vcam_obj[j], float(f[order[j]]), lam_out[j], centre_out[j]
                 )
+        T = self._poses(scene.R_cam_vcam, R_vcam_obj, lam_out, centre_out, obj[order])
+        candidates = [
+            Candidate(
+                object=db.object_names[int(obj[i])],
+                object_index=int(obj[i]),
+                view=int(db.view_index[cand_rows[i]]),
+                score=float(f[i]),
+                cost=float(cost[i]),
+                J=float(cand_J[i]),
+                lambda_=float(lam_out[j]),
+                phi=float(np.angle(q[i])),
+                delta=float(delta[i]),
+                size_ratio=None if size_ratio is None else float(size_ratio[i]),
+                T_cam_obj=T[j],
             )
+            for j, i in enumerate(order)
+        ]
         timer.lap("refine")
         return ViewResult(candidates, {}, self._ambiguous(candidates), timer.done(), scene_Zh=Zh)
 
@@ -332,21 +340,27 @@ class SingleViewRecognizer:
         w = 1.0 / np.maximum(fs, 1e-9)
         w = np.where(fs <= 2.0 * f0 + 1e-6, w, 0.0)
         w /= w.sum()
-        R = Rotation.from_matrix(Rs).mean(weights=w).as_matrix()
-        return R, float(w @ lams), complex(w @ cents)
+        return chordal_mean(Rs, w), float(w @ lams), complex(w @ cents)
 
-    def _pose(self, R_cam_vcam: np.ndarray, R_vcam_obj: np.ndarray, lam: float, centre: complex, o: int) -> np.ndarray:
-        """T_cam_obj of the object's own frame from rotation, scale and image position (11).
+    def _poses(
+        self, R_cam_vcam: np.ndarray, R_vcam_obj: np.ndarray, lam: np.ndarray, centre: np.ndarray, obj: np.ndarray
+    ) -> np.ndarray:
+        """T_cam_obj (m, 4, 4) of the objects' own frames from rotation, scale and image position (11).
 
-        The database view was seen by a camera aimed at the object centre, so the rotation is
+        The database view was seen by a camera aimed at the object centre, so each rotation is
         composed in the frame of a camera aimed at the estimated centre, not at the contour.
         """
-        depth = self.distance[o] / lam
-        ray = np.array([centre.real, centre.imag, 1.0])
-        ray /= np.linalg.norm(ray)
-        R_cam_lcam = R_cam_vcam @ rotation_between(np.array([0.0, 0.0, 1.0]), ray)
-        T_cam_centred = make_transform(R_cam_lcam @ R_vcam_obj, R_cam_vcam @ (depth * ray))
-        return T_cam_centred @ make_transform(np.eye(3), -self.centres[o])
+        depth = self.distance[obj] / lam
+        rays = np.column_stack([centre.real, centre.imag, np.ones(len(centre))])
+        rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+        R_vcam_lcam = rotation_between(np.array([[0.0, 0.0, 1.0]]), rays)
+        R = R_cam_vcam @ R_vcam_lcam @ R_vcam_obj
+        t = (depth[:, None] * rays) @ R_cam_vcam.T
+        T = np.tile(np.eye(4), (len(obj), 1, 1))
+        T[:, :3, :3] = R
+        # Own frame = centred frame shifted by the centre: T_cam_obj = T_cam_centred @ T(-centre).
+        T[:, :3, 3] = t - np.einsum("mij,mj->mi", R, self.centres[obj])
+        return T
 
     def _ambiguous(self, candidates: list[Candidate]) -> bool:
         if len({c.object for c in candidates}) > 1:

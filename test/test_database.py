@@ -114,3 +114,17 @@ def test_build_errors(models):
         build_database([models[0], models[0]], view_sphere_for_count(80), progress=False)
     with pytest.raises(ConfigError):
         BuildSettings(n_samples=500)
+
+
+def test_recluster_keeps_every_view(small_db):
+    from fd_active_recog.database import recluster
+
+    db = recluster(small_db, 7)
+    assert len(db.prototypes) <= 7 and db.manifest["settings"]["clusters"] == 7
+    assert sorted(zip(db.view_object, db.view_index, strict=True)) == sorted(
+        zip(small_db.view_object, small_db.view_index, strict=True)
+    )
+    row_a = db.lookup[1, 5]
+    row_b = small_db.lookup[1, 5]
+    np.testing.assert_array_equal(db.S[row_a], small_db.S[row_b])
+    assert (np.diff(db.cluster) >= 0).all()
