@@ -18,6 +18,7 @@ from common import CAMERA, table
 
 from fd_active_recog.cli import cache_dir
 from fd_active_recog.database import BuildSettings, build_database, load_database, recluster
+from fd_active_recog.errors import FdError
 from fd_active_recog.models import build_model, load_trimesh, pybullet_data_path
 from fd_active_recog.recognizer import RecognizerParams, SingleViewRecognizer
 from fd_active_recog.scenes import SceneRenderer, random_pose
@@ -26,8 +27,15 @@ from fd_active_recog.viewsphere import view_sphere_for_count
 
 def random_models(count: int):
     folder = pybullet_data_path() / "random_urdfs"
-    paths = sorted(folder.glob("*/*.obj"))[:count]
-    return [build_model(p.stem, load_trimesh(p), str(p), size=0.15) for p in paths]
+    models = []
+    for p in sorted(folder.glob("*/*.obj")):
+        try:
+            models.append(build_model(p.stem, load_trimesh(p), str(p), size=0.15))
+        except FdError as exc:  # a few of the generated meshes are broken (NaN vertices)
+            print(f"skipped {p.name}: {exc}")
+        if len(models) == count:
+            break
+    return models
 
 
 def main() -> None:

@@ -137,6 +137,8 @@ def build_model(
     if up_axis not in UP_AXES:
         raise ConfigError(f"{name}: up_axis must be one of {', '.join(UP_AXES)}, got {up_axis!r}")
     vertices = np.asarray(mesh.vertices, dtype=np.float64) @ UP_AXES[up_axis].T
+    if not np.isfinite(vertices).all():
+        raise MeshError(f"{name}: mesh has non-finite vertices ({source})")
     if size is not None:
         extent = float((vertices.max(axis=0) - vertices.min(axis=0)).max())
         if extent <= 0:
@@ -147,8 +149,6 @@ def build_model(
             raise ConfigError(f"{name}: scale must be positive, got {scale}")
         vertices = vertices * float(scale)
     faces = np.asarray(mesh.faces, dtype=np.int64)
-    if not np.isfinite(vertices).all():
-        raise MeshError(f"{name}: mesh has non-finite vertices")
     scaled = trimesh.Trimesh(vertices, faces, process=False)
     if scaled.area <= 0:
         raise MeshError(f"{name}: mesh has zero surface area")

@@ -119,3 +119,10 @@ def test_bad_configs(tmp_path):
     p.write_text(f"objects: [{{name: a, {cube}}}, {{name: a, {cube}}}]")
     with pytest.raises(ConfigError, match="duplicate"):
         load_objects_config(p)
+
+
+def test_non_finite_vertices_are_refused():
+    mesh = trimesh.creation.box()
+    mesh.vertices[0, 0] = np.nan
+    with pytest.raises(MeshError, match="non-finite"):
+        build_model("nan", mesh, "x", size=0.1)
