@@ -257,6 +257,7 @@ def _object_rows(index: int, model: ObjectModel, out: dict, settings: BuildSetti
             "name": model.name,
             "source": model.source,
             "mesh_hash": model.mesh_hash,
+            "spec": model.spec,
             "centre": model.centre.tolist(),
             "radius": model.radius,
             "extents": model.extents.tolist(),
@@ -373,6 +374,21 @@ def build_database(
         radii=radii,
         cluster_start=cluster_start.astype(np.int64),
     )
+
+
+def models_from_manifest(manifest: dict) -> list[ObjectModel]:
+    """Rebuild the database's object models from their specs, checking the mesh hashes."""
+    from .models import model_from_entry
+
+    models = []
+    for o in manifest["objects"]:
+        if not o.get("spec"):
+            raise DatabaseError(f"database does not record how to rebuild object {o['name']!r}")
+        model = model_from_entry(o["spec"], Path("/"))
+        if model.mesh_hash != o["mesh_hash"]:
+            raise DatabaseError(f"mesh of {o['name']!r} ({o['source']}) changed since the database was built")
+        models.append(model)
+    return models
 
 
 def sphere_from_manifest(manifest: dict) -> ViewSphere:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +37,7 @@ class ObjectModel:
     centre: np.ndarray  # (3,)
     source: str
     mesh_hash: str
+    spec: dict = field(default_factory=dict)  # config entry that rebuilds this model
 
     @property
     def radius(self) -> float:
@@ -132,6 +133,7 @@ def build_model(
     scale: float | None = None,
     size: float | None = None,
     up_axis: str = "z",
+    spec: dict | None = None,
 ) -> ObjectModel:
     """Scale (factor, or longest extent `size` in metres), turn `up_axis` onto +z, centre the mesh."""
     if up_axis not in UP_AXES:
@@ -153,20 +155,30 @@ def build_model(
     if scaled.area <= 0:
         raise MeshError(f"{name}: mesh has zero surface area")
     centre = _centre_of_mass(scaled)
-    return ObjectModel(name, vertices - centre, faces, centre, source, mesh_hash(vertices, faces))
+    return ObjectModel(name, vertices - centre, faces, centre, source, mesh_hash(vertices, faces), dict(spec or {}))
 
 
 def load_mesh_model(path: str | Path, scale: float | None = None, up_axis: str = "z") -> ObjectModel:
     """Model from a mesh file in metres, named by its file stem."""
     p = Path(path)
-    return build_model(p.stem, load_trimesh(p), str(p), scale=scale, up_axis=up_axis)
+    spec = {"name": p.stem, "mesh": str(p.resolve()), "scale": scale, "up_axis": up_axis}
+    return build_model(p.stem, load_trimesh(p), str(p), scale=scale, up_axis=up_axis, spec=spec)
 
 
-def _model_from_entry(entry: dict, base: Path) -> ObjectModel:
+def model_from_entry(entry: dict, base: Path) -> ObjectModel:
+    """Model from one `objects` entry of a config (mesh paths relative to `base`)."""
     if not isinstance(entry, dict) or "name" not in entry:
         raise ConfigError(f"each object needs a 'name': {entry!r}")
     name = str(entry["name"])
-    common = {"scale": entry.get("scale"), "size": entry.get("size"), "up_axis": str(entry.get("up_axis", "z"))}
+    spec = dict(entry)
+    if "mesh" in spec and not str(spec["mesh"]).startswith("pybullet_data://"):
+        spec["mesh"] = str(resolve_mesh_path(str(spec["mesh"]), base).resolve())
+    common = {
+        "scale": entry.get("scale"),
+        "size": entry.get("size"),
+        "up_axis": str(entry.get("up_axis", "z")),
+        "spec": spec,
+    }
     if "primitive" in entry:
         prim = dict(entry["primitive"])
         kind = prim.pop("type", None)
@@ -186,7 +198,7 @@ def load_objects_config(path: str | Path) -> tuple[list[ObjectModel], dict]:
     doc = read_yaml(p, ConfigError, "objects config")
     if not isinstance(doc, dict) or not isinstance(doc.get("objects"), list) or not doc["objects"]:
         raise ConfigError(f"{p}: expected a mapping with a non-empty 'objects' list")
-    models = [_model_from_entry(e, p.parent) for e in doc["objects"]]
+    models = [model_from_entry(e, p.parent) for e in doc["objects"]]
     names = [m.name for m in models]
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:

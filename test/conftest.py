@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,7 +12,7 @@ os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
 from fd_active_recog.camera import intrinsics_for_fov  # noqa: E402
 from fd_active_recog.database import BuildSettings, build_database  # noqa: E402
-from fd_active_recog.models import build_model, load_mesh_model, make_primitive, resolve_mesh_path  # noqa: E402
+from fd_active_recog.models import load_mesh_model, model_from_entry, resolve_mesh_path  # noqa: E402
 from fd_active_recog.viewsphere import view_sphere_for_count  # noqa: E402
 
 
@@ -27,9 +28,11 @@ def models():
     return [
         bunny,
         duck,
-        build_model("cube", make_primitive("cube", size=0.1), "primitive:cube"),
-        build_model("cone", make_primitive("cone", radius=0.05, height=0.14), "primitive:cone"),
-        build_model("prism", make_primitive("triangular_prism", side=0.1, length=0.16), "primitive:prism"),
+        model_from_entry({"name": "cube", "primitive": {"type": "cube", "size": 0.1}}, Path(".")),
+        model_from_entry({"name": "cone", "primitive": {"type": "cone", "radius": 0.05, "height": 0.14}}, Path(".")),
+        model_from_entry(
+            {"name": "prism", "primitive": {"type": "triangular_prism", "side": 0.1, "length": 0.16}}, Path(".")
+        ),
     ]
 
 
