@@ -90,7 +90,9 @@ def build_or_reuse(config: Path, out: Path, views: int | None = None, progress: 
     if out.is_file():
         try:
             db = load_database(out)
-            same = [o["mesh_hash"] for o in db.manifest["objects"]] == [m.mesh_hash for m in models]
+            same = [(o["mesh_hash"], o.get("spec")) for o in db.manifest["objects"]] == [
+                (m.mesh_hash, json.loads(json.dumps(m.spec))) for m in models
+            ]
             if same and db.manifest["settings"] == settings.__dict__ and len(db.directions) == views:
                 return db
         except FdError:

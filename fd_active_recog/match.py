@@ -27,6 +27,31 @@ def identify(scene_moduli: np.ndarray, unit_moduli: np.ndarray) -> tuple[np.ndar
     return J, cos * norm
 
 
+def _correlation(Zh: np.ndarray, S: np.ndarray, k_index: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """A = conj(S_r) Zh on the kept frequencies, and P_r(delta)^* Zh for every integer shift."""
+    A = np.zeros((len(S), n), dtype=np.complex128)
+    A[:, k_index] = np.conj(S) * Zh
+    return A, n * np.fft.ifft(A, axis=1)
+
+
+def _peak(values: np.ndarray) -> np.ndarray:
+    """Fractional argmax per row: a parabola through the best sample and its circular neighbours."""
+    m, n = values.shape
+    best = np.argmax(values, axis=1)
+    rows = np.arange(m)
+    p0, p1, p2 = values[rows, (best - 1) % n], values[rows, best], values[rows, (best + 1) % n]
+    denom = p0 - 2 * p1 + p2
+    frac = np.where(np.abs(denom) > 1e-300, 0.5 * (p0 - p2) / np.where(denom == 0, 1, denom), 0.0)
+    return best + np.clip(frac, -0.5, 0.5)
+
+
+def _correlation_at(A: np.ndarray, k_index: np.ndarray, delta: np.ndarray, n: int) -> np.ndarray:
+    """P_r(delta)^* Zh at fractional shifts, summed directly."""
+    # Fractional shifts need signed frequencies: N-k is frequency -k, not N-k.
+    k_signed = np.where(k_index > n // 2, k_index - n, k_index)
+    return np.sum(A[:, k_index] * np.exp(2j * np.pi * np.outer(delta, k_signed) / n), axis=1)
+
+
 def pose_search(
     Zh: np.ndarray, S: np.ndarray, k_index: np.ndarray, n: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -37,28 +62,33 @@ def pose_search(
     q, f are evaluated there exactly. `S` is (m, 2K); returns arrays of shape (m,).
     """
     S = np.atleast_2d(S).astype(np.complex128)
-    m = len(S)
     energy_S = np.sum(np.abs(S) ** 2, axis=1)
     energy_Z = float(np.sum(np.abs(Zh) ** 2))
-    A = np.zeros((m, n), dtype=np.complex128)
-    A[:, k_index] = np.conj(S) * Zh
-    corr = n * np.fft.ifft(A, axis=1)  # corr[:, delta] = P_r(delta)^* Zh
-    power = np.abs(corr) ** 2
-    best = np.argmax(power, axis=1)
-    rows = np.arange(m)
-    p0 = power[rows, (best - 1) % n]
-    p1 = power[rows, best]
-    p2 = power[rows, (best + 1) % n]
-    denom = p0 - 2 * p1 + p2
-    frac = np.where(np.abs(denom) > 1e-300, 0.5 * (p0 - p2) / np.where(denom == 0, 1, denom), 0.0)
-    delta = best + np.clip(frac, -0.5, 0.5)
-    # Fractional shifts need signed frequencies: N-k is frequency -k, not N-k.
-    k_signed = np.where(k_index > n // 2, k_index - n, k_index)
-    phase = np.exp(2j * np.pi * np.outer(delta, k_signed) / n)
-    c = np.sum(A[:, k_index] * phase, axis=1)
+    A, corr = _correlation(Zh, S, k_index, n)
+    delta = _peak(np.abs(corr) ** 2)
+    c = _correlation_at(A, k_index, delta, n)
     q = c / energy_S
     f = np.clip(1.0 - np.abs(c) ** 2 / (energy_S * energy_Z), 0.0, None)
     return delta, q, f
+
+
+def constrained_fit(
+    Zh: np.ndarray, S: np.ndarray, phi: np.ndarray, k_index: np.ndarray, n: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Cost (9) with the in-plane rotation fixed at `phi` per row: only delta and lambda are free.
+
+    This is how a hypothesis' prediction is checked against a new view: its pose fixes phi,
+    the start point is unknown. Maximises Re(e^{-j phi} P(delta)^* Zh); returns (delta, lambda, f).
+    """
+    S = np.atleast_2d(S).astype(np.complex128)
+    energy_S = np.sum(np.abs(S) ** 2, axis=1)
+    energy_Z = float(np.sum(np.abs(Zh) ** 2))
+    A, corr = _correlation(Zh, S, k_index, n)
+    turn = np.exp(-1j * np.asarray(phi))[:, None]
+    delta = _peak((turn * corr).real)
+    c = (turn[:, 0] * _correlation_at(A, k_index, delta, n)).real
+    c = np.maximum(c, 0.0)
+    return delta, c / energy_S, np.clip(1.0 - c**2 / (energy_S * energy_Z), 0.0, None)
 
 
 def shift_contour(points: np.ndarray, delta: float) -> np.ndarray:

@@ -136,3 +136,21 @@ def test_discrimination_criteria():
     z = np.array([3.2, 0, 0])  # outside every cluster: criterion 2 keeps the nearest ones
     np.testing.assert_array_equal(discriminate(z, prototypes, radii, 1e-3), [2])
     np.testing.assert_array_equal(discriminate(z, prototypes, radii, 0.5), [1, 2])
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 1000), lam=st.floats(0.5, 2.0), phi=st.floats(-3, 3), delta=st.integers(0, N - 1))
+def test_constrained_fit_recovers_shift_at_the_true_angle_and_rejects_a_wrong_one(seed, lam, phi, delta):
+    from fd_active_recog.match import constrained_fit
+
+    s = random_contour(seed)
+    s = s - s.mean(axis=0)
+    z = np.roll(lam * np.exp(1j * phi) * (s @ np.array([1, 1j])), delta)
+    Z = fourier_descriptors(np.column_stack([z.real, z.imag]))
+    idx = kept_indices(N, 24)
+    S = centred_spectrum(s)[idx][None]
+    d, lam_hat, f = constrained_fit(Z[idx], S, np.array([phi]), idx, N)
+    assert f[0] < 1e-9 and abs(lam_hat[0] - lam) < 1e-6 * lam
+    _, _, f_free = pose_search(Z[idx], S, idx, N)
+    _, _, f_wrong = constrained_fit(Z[idx], S, np.array([phi + 2.0]), idx, N)
+    assert f_wrong[0] >= f_free[0] - 1e-12

@@ -1,0 +1,239 @@
+"""One active-recognition episode (A.3): observe, update hypotheses, stop or plan the next view.
+
+The recognizer node, `fd-active-recog simulate` and bag replay all drive this class; they
+differ only in where images come from and where the requested camera poses go.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .camera import CameraIntrinsics
+from .database import Database
+from .errors import ConfigError
+from .hypotheses import HypothesisParams, HypothesisTracker, Observation
+from .nbv import Plan, Planner, PlannerParams, Reachability, camera_pose, scene_sphere
+from .recognizer import RecognizerParams, SingleViewRecognizer, Timer, scene_contour
+
+STOP_REASONS = ("single_hypothesis", "confidence_margin", "max_views", "no_reachable_view", "indistinguishable",
+                "no_object")
+
+
+# Wider single-view candidate sets than for one-shot recognition: the views decide.
+ACTIVE_RECOGNIZER = {"fine_ratio": 6.0, "fine_floor": 0.005, "max_candidates": 20}
+
+
+@dataclass(frozen=True)
+class ActiveParams:
+    """Stop rules and the pieces of an episode."""
+
+    max_views: int = 6
+    confidence_margin: float = 12.0  # best class ahead of the next by this much cost: stop
+    planner: PlannerParams = field(default_factory=PlannerParams)
+    hypotheses: HypothesisParams = field(default_factory=HypothesisParams)
+    recognizer: RecognizerParams = field(default_factory=lambda: RecognizerParams(**ACTIVE_RECOGNIZER))
+    reachability: Reachability = field(default_factory=Reachability)
+
+    def __post_init__(self) -> None:
+        if self.max_views < 1:
+            raise ConfigError(f"max_views must be >= 1, got {self.max_views}")
+        if self.confidence_margin <= 0:
+            raise ConfigError("confidence_margin must be positive")
+
+    @classmethod
+    def from_dict(cls, doc: dict | None) -> ActiveParams:
+        """From a mapping such as config/active.yaml."""
+        doc = dict(doc or {})
+        try:
+            return cls(
+                planner=PlannerParams(**(doc.pop("planner", None) or {})),
+                hypotheses=HypothesisParams(**(doc.pop("hypotheses", None) or {})),
+                recognizer=RecognizerParams.from_dict({**ACTIVE_RECOGNIZER, **(doc.pop("recognizer", None) or {})}),
+                reachability=Reachability.from_dict(doc.pop("reachability", None)),
+                **doc,
+            )
+        except TypeError as exc:
+            raise ConfigError(f"unknown active-recognition parameter: {exc}") from None
+
+
+@dataclass
+class Step:
+    """Record of one view: what was seen, what is left, what comes next. Serialises to JSON."""
+
+    index: int
+    T_world_cam: np.ndarray
+    flags: dict
+    single_view_objects: list[str]
+    hypotheses: list[dict]
+    classes: list[dict]
+    plan: Plan | None
+    next_view: np.ndarray | None
+    stop_reason: str | None
+    timings_ms: dict
+
+    def to_json(self) -> dict:
+        """JSON-ready mapping (the same object the ROS node publishes)."""
+        return {
+            "index": self.index,
+            "T_world_cam": self.T_world_cam.tolist(),
+            "flags": self.flags,
+            "single_view_objects": self.single_view_objects,
+            "hypotheses": self.hypotheses,
+            "classes": self.classes,
+            "plan": None if self.plan is None else self.plan.to_json(),
+            "next_view": None if self.next_view is None else self.next_view.tolist(),
+            "stop_reason": self.stop_reason,
+            "timings_ms": self.timings_ms,
+        }
+
+
+@dataclass
+class Result:
+    """Outcome of an episode."""
+
+    object: str | None
+    score: float | None
+    T_world_obj: np.ndarray | None
+    stop_reason: str | None
+    steps: list[Step]
+    success: bool  # exactly one hypothesis class left
+
+    @property
+    def views(self) -> int:
+        """Views used."""
+        return len(self.steps)
+
+    def to_json(self) -> dict:
+        """JSON-ready mapping."""
+        return {
+            "object": self.object,
+            "score": self.score,
+            "object_pose": None if self.T_world_obj is None else {"matrix": self.T_world_obj.tolist()},
+            "success": self.success,
+            "stop_reason": self.stop_reason,
+            "views": self.views,
+            "steps": [s.to_json() for s in self.steps],
+        }
+
+
+class Engine:
+    """Owns one episode at a time: `observe`, `next_view`, `result`; `reset` starts another."""
+
+    def __init__(self, db: Database, params: ActiveParams = ActiveParams(), planner: str = "nbv", seed: int = 0):
+        self.db = db
+        self.params = params
+        self.recognizer = SingleViewRecognizer(db, params.recognizer)
+        self.sphere = scene_sphere(db)
+        self.planner_kind = planner
+        self.seed = seed
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the current episode."""
+        self.reachability = Reachability(**{**self.params.reachability.__dict__, "blocked": []})
+        self.planner = Planner(self.planner_kind, self.sphere, self.reachability, self.params.planner, self.seed)
+        self.tracker = HypothesisTracker(self.db, self.recognizer.R_dbcam_obj, self.params.hypotheses)
+        self.steps: list[Step] = []
+        self.visited: list[np.ndarray] = []
+        self.requested: np.ndarray | None = None
+        self._next: np.ndarray | None = None
+        self.stop_reason: str | None = None
+
+    @property
+    def done(self) -> bool:
+        """True once a stop rule has fired."""
+        return self.stop_reason is not None
+
+    def centre_estimate(self) -> np.ndarray | None:
+        """World position of the object centre according to the best hypothesis."""
+        return self.tracker.hypotheses[0].centre_world if self.tracker.hypotheses else None
+
+    def observe(
+        self, image: np.ndarray, camera: CameraIntrinsics, T_world_cam: np.ndarray, distance: float | None = None
+    ) -> Step:
+        """Take one view (with the camera pose it was really taken from) and plan the next."""
+        if self.done:
+            raise ConfigError(f"episode already finished ({self.stop_reason}); call reset() first")
+        timer = Timer()
+        single = self.recognizer.recognize(image, camera, distance)
+        timer.lap("recognize")
+        k = len(self.steps)
+        centre = self.centre_estimate()
+        if self.requested is not None and centre is not None:
+            # The arm may stop short: learn that the requested view is out of reach.
+            got = T_world_cam[:3, 3] - centre
+            got /= np.linalg.norm(got)
+            if got @ self.requested < np.cos(np.radians(self.reachability.blocked_tolerance_deg)):
+                self.reachability.mark_unreachable(self.requested)
+        if single.contour is not None and single.contour.usable:
+            scene = scene_contour(single.contour.polygon, camera, self.db.n_samples)
+            obs = Observation(scene, scene.Z[self.db.k_index], T_world_cam)
+            self.tracker.add_view(obs, single.candidates)
+        timer.lap("update")
+        centre = self.centre_estimate()
+        if centre is not None:
+            d = T_world_cam[:3, 3] - centre
+            self.visited.append(d / np.linalg.norm(d))
+        classes = self.tracker.classes(self.sphere.directions) if self.tracker.hypotheses else []
+        stop, plan = self._decide(classes, k + 1, T_world_cam)
+        timer.lap("planning")
+        self._next = None
+        if stop is None and plan is not None and plan.direction is not None:
+            self.requested = plan.direction
+            self._next = camera_pose(centre, plan.direction, self.reachability.distance)
+        self.stop_reason = stop
+        step = Step(
+            index=k,
+            T_world_cam=np.asarray(T_world_cam, float),
+            flags=single.flags,
+            single_view_objects=single.objects,
+            hypotheses=[h.to_json() for h in self.tracker.hypotheses[:8]],
+            classes=[{"object": c[0].object, "cost": c[0].cost, "members": len(c)} for c in classes[:8]],
+            plan=plan,
+            next_view=self._next,
+            stop_reason=stop,
+            timings_ms=timer.done(),
+        )
+        self.steps.append(step)
+        return step
+
+    def _decide(self, classes: list, views: int, T_world_cam: np.ndarray) -> tuple[str | None, Plan | None]:
+        p = self.params
+        if not classes:
+            return ("no_object" if views >= p.max_views or self.centre_estimate() is None else None), None
+        if len(classes) == 1:
+            return "single_hypothesis", None
+        if classes[1][0].cost - classes[0][0].cost >= p.confidence_margin:
+            return "confidence_margin", None
+        if views >= p.max_views:
+            return "max_views", None
+        current = T_world_cam[:3, 3] - classes[0][0].centre_world
+        plan = self.planner.plan(self.tracker, self.visited, current / np.linalg.norm(current), classes)
+        if plan.direction is None:
+            return plan.reason, plan
+        if plan.separable_pairs == 0:
+            return "indistinguishable", plan
+        return None, plan
+
+    def next_view(self) -> np.ndarray | None:
+        """T_world_cam of the next camera pose to take, or None when the episode is over."""
+        return None if self.done else self._next
+
+    def result(self) -> Result:
+        """Best hypothesis so far and why the episode ended."""
+        hyps = self.tracker.hypotheses
+        if not hyps:
+            return Result(None, None, None, self.stop_reason, self.steps, False)
+        best = hyps[0]
+        centre = np.asarray(self.db.manifest["objects"][best.object_index]["centre"])
+        classes = self.tracker.classes(self.sphere.directions)
+        return Result(
+            best.object,
+            best.cost / max(len(best.costs), 1),
+            best.T_world_obj(centre),
+            self.stop_reason,
+            self.steps,
+            len(classes) == 1 or self.stop_reason == "confidence_margin",
+        )

@@ -1,0 +1,131 @@
+"""Offline episodes without ROS: a virtual camera around a ground-truth object drives the Engine."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .camera import CameraIntrinsics
+from .engine import Engine, Result
+from .geometry import invert_transform, make_transform, random_rotation
+from .models import ObjectModel
+from .nbv import Reachability, camera_pose
+from .render import render_model_silhouette
+from .scenes import SceneRenderer
+
+
+@dataclass
+class Truth:
+    """The ground truth of one episode."""
+
+    model: ObjectModel
+    T_world_centred: np.ndarray  # pose of the centred model frame in the world
+
+    @property
+    def T_world_obj(self) -> np.ndarray:
+        """Pose of the object's own frame."""
+        return self.T_world_centred @ make_transform(np.eye(3), -self.model.centre)
+
+
+class VirtualCamera:
+    """Renders the true object from requested camera poses; unreachable requests are moved to
+    the nearest reachable direction (as an arm that stops short would), and the pose actually
+    taken is returned with the image."""
+
+    def __init__(self, truth: Truth, camera: CameraIntrinsics, reachability: Reachability, rng: np.random.Generator,
+                 noise_sigma: float = 3.0, directions: np.ndarray | None = None) -> None:
+        self.truth = truth
+        self.camera = camera
+        self.reachability = reachability
+        self.rng = rng
+        self.noise_sigma = noise_sigma
+        self.renderer = SceneRenderer(camera)
+        self.directions = directions
+
+    def clamp(self, T_world_cam: np.ndarray) -> np.ndarray:
+        """The reachable pose nearest to the request (same distance to the true centre)."""
+        centre = self.truth.T_world_centred[:3, 3]
+        d = T_world_cam[:3, 3] - centre
+        dist = np.linalg.norm(d)
+        d /= dist
+        if self.reachability.mask(d[None])[0] or self.directions is None:
+            return camera_pose(centre, d, dist)
+        ok = self.directions[self.reachability.mask(self.directions)]
+        return camera_pose(centre, ok[np.argmax(ok @ d)], dist)
+
+    def capture(self, T_world_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(image, T_world_cam actually used)."""
+        T = self.clamp(T_world_cam)
+        T_cam_centred = invert_transform(T) @ self.truth.T_world_centred
+        scene = self.renderer.render(self.truth.model, T_cam_centred, self.rng, self.noise_sigma)
+        return scene.image, T
+
+
+def random_truth(model: ObjectModel, rng: np.random.Generator) -> Truth:
+    """The object centred at the world origin in a uniformly random orientation."""
+    return Truth(model, make_transform(random_rotation(rng), np.zeros(3)))
+
+
+def held_out_iou(truth: Truth, T_world_obj: np.ndarray, camera: CameraIntrinsics, rng: np.random.Generator,
+                 views: int = 3, distance: float = 0.45) -> float:
+    """Mean silhouette IoU of the estimated pose against the truth from random held-out viewpoints."""
+    m = truth.model
+    ious = []
+    for _ in range(views):
+        d = rng.normal(size=3)
+        T_world_cam = camera_pose(truth.T_world_centred[:3, 3], d / np.linalg.norm(d), distance)
+        T_cam_world = invert_transform(T_world_cam)
+        a = render_model_silhouette(m.vertices, m.faces, T_cam_world @ truth.T_world_centred, camera)
+        b = render_model_silhouette(m.vertices + m.centre, m.faces, T_cam_world @ T_world_obj, camera)
+        ious.append((a & b).sum() / max((a | b).sum(), 1))
+    return float(np.mean(ious))
+
+
+@dataclass
+class EpisodeOutcome:
+    """An episode's result judged against its ground truth."""
+
+    result: Result
+    truth_object: str
+    correct_object: bool
+    iou: float
+    success: bool
+    seconds: float
+
+    def to_json(self) -> dict:
+        """JSON-ready summary line."""
+        steps = self.result.steps
+        return {
+            "truth": self.truth_object,
+            "object": self.result.object,
+            "correct_object": self.correct_object,
+            "held_out_iou": round(self.iou, 4),
+            "success": self.success,
+            "views": self.result.views,
+            "stop_reason": self.result.stop_reason,
+            "planning_ms": [s.timings_ms.get("planning", 0.0) for s in steps],
+            "step_ms": [s.timings_ms["total"] for s in steps],
+            "episode_s": round(self.seconds, 3),
+        }
+
+
+def run_episode(engine: Engine, vcam: VirtualCamera, start_direction: np.ndarray, rng: np.random.Generator,
+                iou_threshold: float = 0.9) -> EpisodeOutcome:
+    """Run one episode from a start direction until a stop rule fires."""
+    t0 = time.perf_counter()
+    engine.reset()
+    truth = vcam.truth
+    T = camera_pose(truth.T_world_centred[:3, 3], start_direction, engine.reachability.distance)
+    while True:
+        image, T_taken = vcam.capture(T)
+        engine.observe(image, vcam.camera, T_taken)
+        T = engine.next_view()
+        if T is None:
+            break
+    result = engine.result()
+    correct = result.object == truth.model.name
+    iou = held_out_iou(truth, result.T_world_obj, vcam.camera, rng) if correct else 0.0
+    return EpisodeOutcome(result, truth.model.name, correct, iou, correct and iou >= iou_threshold,
+                          time.perf_counter() - t0)

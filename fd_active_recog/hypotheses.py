@@ -1,0 +1,290 @@
+"""Hypotheses across views (A.3): object + pose in the world, scored on every view seen so far.
+
+A hypothesis is an object with the orientation and centre of its model frame in the world.
+It predicts, for any camera pose, which database view the camera should see and at what
+in-plane rotation, scale and image position; a new silhouette is matched against that
+prediction with (9)-(11) and the misfit is added to the hypothesis' cost (a negative log
+likelihood up to a constant). Hypotheses are never dropped for one bad view: they fall out
+when their cost exceeds the best by a margin, and new ones can enter from a fresh
+full-database match at any view, scored on all earlier views too.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .database import Database
+from .errors import ConfigError
+from .geometry import invert_transform, make_transform, rot_z, rotation_between
+from .match import constrained_fit, pose_search
+from .recognizer import Candidate, SceneContour, chordal_mean
+
+
+@dataclass(frozen=True)
+class HypothesisParams:
+    """Weights of the per-view cost and the bookkeeping thresholds."""
+
+    sigma_f: float = 0.01  # normalised fine residual that counts as one unit of cost
+    sigma_scale: float = 0.08  # relative scale misfit of one unit
+    sigma_position_deg: float = 1.5  # angle between predicted and seen object centre, one unit
+    max_view_cost: float = 50.0  # one view can add at most this much (robust to outliers)
+    prune_margin: float = 25.0  # drop hypotheses whose cost exceeds the best by this
+    max_hypotheses: int = 24
+    duplicate_angle_deg: float = 12.0  # same object, rotations closer than this, centres near: duplicates
+    duplicate_distance: float = 0.02  # metres
+    # Median over all viewpoints of (16) below which two poses of one object are equivalent: measured
+    # ~3e-7 for symmetric copies (cylinder about its axis, cube by 90 deg) against >= 4.5e-6 for
+    # poses 20 deg apart; the maximum is dominated by the database's viewpoint spacing.
+    equivalence_energy: float = 1.2e-6
+    new_per_view: int = 8  # fresh single-view candidates considered at each view
+    fuse_max_angle_deg: float = 15.0  # a view's pose estimate is fused when this close to the hypothesis
+    pose_class_deg: float = 25.0  # poses of one object closer than this (centres within 3 cm) are one class
+
+    def __post_init__(self) -> None:
+        if min(self.sigma_f, self.sigma_scale, self.sigma_position_deg) <= 0:
+            raise ConfigError("hypothesis sigmas must be positive")
+        if self.prune_margin <= 0 or self.max_hypotheses < 1:
+            raise ConfigError("prune_margin must be positive and max_hypotheses >= 1")
+
+
+@dataclass
+class Observation:
+    """One view: its scene contour (in a camera aimed at it) and where the camera was."""
+
+    scene: SceneContour
+    Zh: np.ndarray
+    T_world_cam: np.ndarray
+
+
+@dataclass
+class Hypothesis:
+    """An object and the pose of its centred model frame in the world, with its evidence."""
+
+    object_index: int
+    object: str
+    R_world_obj: np.ndarray
+    centre_world: np.ndarray
+    costs: list[float] = field(default_factory=list)  # one per view seen so far
+    born: int = 0
+    members: int = 1  # equivalent hypotheses merged into this one
+    estimates: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)  # per-view (R, centre)
+
+    def fuse(self, R: np.ndarray, centre: np.ndarray) -> None:
+        """Add one view's pose estimate; the pose becomes the mean over all estimates."""
+        if not self.estimates:
+            self.estimates.append((self.R_world_obj, self.centre_world))
+        self.estimates.append((R, centre))
+        Rs = np.stack([e[0] for e in self.estimates])
+        self.R_world_obj = chordal_mean(Rs, np.full(len(Rs), 1.0 / len(Rs)))
+        self.centre_world = np.mean([e[1] for e in self.estimates], axis=0)
+
+    @property
+    def cost(self) -> float:
+        """Accumulated cost over all views."""
+        return float(sum(self.costs))
+
+    def T_world_obj(self, centre_offset: np.ndarray) -> np.ndarray:
+        """Pose of the object's own frame in the world (`centre_offset` = model centre in that frame)."""
+        return make_transform(self.R_world_obj, self.centre_world - self.R_world_obj @ centre_offset)
+
+    def to_json(self) -> dict:
+        """JSON-ready summary."""
+        return {
+            "object": self.object,
+            "cost": self.cost,
+            "costs": [round(c, 4) for c in self.costs],
+            "born": self.born,
+            "members": self.members,
+            "centre_world": self.centre_world.tolist(),
+        }
+
+
+def twist(M: np.ndarray) -> np.ndarray:
+    """Rotation angle about the optical axis of rotation matrices (..., 3, 3)."""
+    return np.arctan2(M[..., 1, 0] - M[..., 0, 1], M[..., 0, 0] + M[..., 1, 1])
+
+
+class HypothesisTracker:
+    """Keeps the hypotheses of one episode and the observations they are scored on."""
+
+    def __init__(self, db: Database, R_dbcam_obj: np.ndarray, params: HypothesisParams = HypothesisParams()):
+        self.db = db
+        self.params = params
+        self.R_dbcam_obj = R_dbcam_obj  # (V, 3, 3)
+        self.distance = db.object_distance(np.arange(len(db.object_names)))
+        self.centres = np.array([o["centre"] for o in db.manifest["objects"]])
+        self.unit_moduli = db.unit_moduli
+        self.observations: list[Observation] = []
+        self.hypotheses: list[Hypothesis] = []
+
+    # -- prediction -------------------------------------------------------------------------
+    def predicted_rows(self, hyps: list[Hypothesis], directions_world: np.ndarray) -> np.ndarray:
+        """Database row each hypothesis predicts from each world viewing direction: (H, V)."""
+        R = np.stack([h.R_world_obj for h in hyps])  # (H, 3, 3)
+        d_obj = np.einsum("hji,vj->hvi", R, directions_world)  # R^T d
+        view = np.argmax(d_obj @ self.db.directions.T, axis=2)  # nearest database viewpoint
+        obj = np.array([h.object_index for h in hyps])
+        return self.db.lookup[obj[:, None], view]
+
+    def score(self, hyps: list[Hypothesis], obs: Observation) -> np.ndarray:
+        """Cost of one view for each hypothesis: silhouette misfit at the predicted rotation,
+        scale misfit and image-position misfit, in units of their sigmas."""
+        if not hyps:
+            return np.zeros(0)
+        p, db = self.params, self.db
+        T_cam_world = invert_transform(obs.T_world_cam)
+        cam_pos = obs.T_world_cam[:3, 3]
+        R = np.stack([h.R_world_obj for h in hyps])
+        c = np.stack([h.centre_world for h in hyps])
+        obj = np.array([h.object_index for h in hyps])
+        to_cam = cam_pos - c
+        dist = np.linalg.norm(to_cam, axis=1)
+        d_obj = np.einsum("hji,hj->hi", R, to_cam / dist[:, None])
+        nearest = np.argmax(d_obj @ db.directions.T, axis=1)
+        views = np.concatenate([nearest[:, None], db.neighbours[nearest]], axis=1)  # (H, M)
+        rows = np.where(views >= 0, db.lookup[obj[:, None], np.maximum(views, 0)], -1)
+        # Predicted rotation of the model in a camera aimed at the predicted centre.
+        p_cam = c @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
+        R_cam_lcam = rotation_between(np.array([[0.0, 0.0, 1.0]]), p_cam / np.linalg.norm(p_cam, axis=1)[:, None])
+        R_lcam_obj = np.einsum("hji,jk,hkl->hil", R_cam_lcam, T_cam_world[:3, :3], R)
+        phi = twist(R_lcam_obj[:, None] @ np.transpose(self.R_dbcam_obj[np.maximum(views, 0)], (0, 1, 3, 2)))
+        valid = rows >= 0
+        flat_rows = rows[valid]
+        _, lam, f = constrained_fit(obs.Zh, db.S[flat_rows], phi[valid], db.k_index, db.n_samples)
+        F = np.full(rows.shape, np.inf)
+        L = np.ones(rows.shape)
+        F[valid], L[valid] = f, lam
+        best = np.argmin(F, axis=1)
+        idx = np.arange(len(hyps))
+        f_best, lam_best, row_best = F[idx, best], L[idx, best], rows[idx, best]
+        lam_pred = self.distance[obj] / np.linalg.norm(p_cam, axis=1)
+        scale_cost = (np.log(np.maximum(lam_best, 1e-9) / lam_pred) / p.sigma_scale) ** 2
+        # Where the prediction puts the object centre against where this view's fit puts it.
+        q = lam_best * np.exp(1j * phi[idx, best])
+        centre_v = obs.scene.Z[0] / db.n_samples - q * db.centroid[np.maximum(row_best, 0)]
+        ray_v = np.column_stack([centre_v.real, centre_v.imag, np.ones(len(hyps))])
+        ray_cam = ray_v @ obs.scene.R_cam_vcam.T
+        cos = np.einsum("hi,hi->h", ray_cam / np.linalg.norm(ray_cam, axis=1)[:, None],
+                        p_cam / np.linalg.norm(p_cam, axis=1)[:, None])
+        angle = np.degrees(np.arccos(np.clip(cos, -1, 1)))
+        cost = f_best / p.sigma_f + scale_cost + (angle / p.sigma_position_deg) ** 2
+        return np.minimum(np.where(np.isfinite(cost), cost, p.max_view_cost), p.max_view_cost)
+
+    def estimate(self, hyps: list[Hypothesis], obs: Observation) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Each hypothesis' own pose from this view: a free pose fit (9)-(11) on the database
+        views it predicts (nearest and neighbours), blended by fit, in world coordinates."""
+        db = self.db
+        T_world_cam = obs.T_world_cam
+        cam_pos = T_world_cam[:3, 3]
+        out = []
+        for h in hyps:
+            d_obj = h.R_world_obj.T @ (cam_pos - h.centre_world)
+            v0 = int(np.argmax(db.directions @ (d_obj / np.linalg.norm(d_obj))))
+            views = np.concatenate([[v0], db.neighbours[v0][db.neighbours[v0] >= 0]])
+            rows = db.lookup[h.object_index, views]
+            keep = rows >= 0
+            views, rows = views[keep], rows[keep]
+            _, q, f = pose_search(obs.Zh, db.S[rows], db.k_index, db.n_samples)
+            b = int(np.argmin(f))
+            centre_v = obs.scene.Z[0] / db.n_samples - q[b] * db.centroid[rows[b]]
+            ray = np.array([centre_v.real, centre_v.imag, 1.0])
+            ray /= np.linalg.norm(ray)
+            R_cam_lcam = obs.scene.R_cam_vcam @ rotation_between(np.array([0.0, 0.0, 1.0]), ray)
+            R_world_obj = T_world_cam[:3, :3] @ R_cam_lcam @ rot_z(np.angle(q)) @ self.R_dbcam_obj[views]
+            w = np.where(f <= 2.0 * f[b] + 1e-6, 1.0 / np.maximum(f, 1e-9), 0.0)
+            R = chordal_mean(R_world_obj, w / w.sum())
+            depth = self.distance[h.object_index] / abs(q[b])
+            centre = cam_pos + T_world_cam[:3, :3] @ (obs.scene.R_cam_vcam @ (depth * ray))
+            out.append((R, centre))
+        return out
+
+    # -- bookkeeping ------------------------------------------------------------------------
+    def from_candidates(self, candidates: list[Candidate], T_world_cam: np.ndarray, born: int) -> list[Hypothesis]:
+        """World hypotheses from single-view candidates (their own-frame poses in the camera)."""
+        out = []
+        for c in candidates[: self.params.new_per_view]:
+            T_world_obj = T_world_cam @ c.T_cam_obj
+            R = T_world_obj[:3, :3]
+            centre = T_world_obj[:3, 3] + R @ self.centres[c.object_index]
+            out.append(Hypothesis(c.object_index, c.object, R, centre, born=born))
+        return out
+
+    def add_view(self, obs: Observation, candidates: list[Candidate]) -> None:
+        """Score every hypothesis on the new view, admit new ones (scored on all views), prune."""
+        self.observations.append(obs)
+        k = len(self.observations) - 1
+        for h, cost in zip(self.hypotheses, self.score(self.hypotheses, obs), strict=True):
+            h.costs.append(float(cost))
+        # Fuse each hypothesis' pose with this view's estimate when they agree (a symmetric
+        # object may be fitted at a symmetric copy: that estimate is not fused).
+        cos_limit = np.cos(np.radians(self.params.fuse_max_angle_deg))
+        for h, (R, c) in zip(self.hypotheses, self.estimate(self.hypotheses, obs), strict=True):
+            if (np.trace(h.R_world_obj.T @ R) - 1) / 2 > cos_limit and np.linalg.norm(c - h.centre_world) < 0.03:
+                h.fuse(R, c)
+        fresh = [h for h in self.from_candidates(candidates, obs.T_world_cam, k) if not self._duplicate(h)]
+        if fresh:
+            per_view = np.stack([self.score(fresh, o) for o in self.observations])  # (views, new)
+            for h, col in zip(fresh, per_view.T, strict=True):
+                h.costs = [float(x) for x in col]
+            self.hypotheses.extend(fresh)
+        self._prune()
+
+    def _duplicate(self, new: Hypothesis) -> bool:
+        p = self.params
+        for h in self.hypotheses:
+            if h.object_index != new.object_index:
+                continue
+            cos = (np.trace(h.R_world_obj.T @ new.R_world_obj) - 1) / 2
+            if cos > np.cos(np.radians(p.duplicate_angle_deg)) and (
+                np.linalg.norm(h.centre_world - new.centre_world) < p.duplicate_distance
+            ):
+                return True
+        return False
+
+    def _prune(self) -> None:
+        p = self.params
+        if not self.hypotheses:
+            return
+        self.hypotheses.sort(key=lambda h: h.cost)
+        best = self.hypotheses[0].cost
+        self.hypotheses = [h for h in self.hypotheses if h.cost <= best + p.prune_margin][: p.max_hypotheses]
+
+    def classes(self, directions_world: np.ndarray) -> list[list[Hypothesis]]:
+        """Hypotheses grouped into classes that no viewpoint can tell apart (same object, poses
+        whose predicted silhouettes agree from every direction, e.g. by symmetry); best first."""
+        hyps = self.hypotheses
+        if not hyps:
+            return []
+        rows = self.predicted_rows(hyps, directions_world)
+        energy = pair_energy(self.unit_moduli[rows], self.db.n_samples)  # (H, H, V)
+        R = np.stack([h.R_world_obj for h in hyps])
+        cos = (np.einsum("aji,bji->ab", R, R) - 1.0) / 2.0
+        c = np.stack([h.centre_world for h in hyps])
+        near = (cos > np.cos(np.radians(self.params.pose_class_deg))) & (
+            np.linalg.norm(c[:, None] - c[None], axis=2) < 0.03
+        )
+        indistinct = near | (np.median(energy, axis=2) < self.params.equivalence_energy)
+        same_object = np.array([[a.object_index == b.object_index for b in hyps] for a in hyps])
+        groups: list[list[Hypothesis]] = []
+        assigned = np.full(len(hyps), -1)
+        for i in range(len(hyps)):  # hyps are sorted by cost: each class is led by its best
+            if assigned[i] >= 0:
+                continue
+            assigned[i] = len(groups)
+            members = [hyps[i]]
+            for j in range(i + 1, len(hyps)):
+                if assigned[j] < 0 and same_object[i, j] and indistinct[i, j]:
+                    assigned[j] = assigned[i]
+                    members.append(hyps[j])
+            groups.append(members)
+        return groups
+
+
+def pair_energy(moduli: np.ndarray, n: int) -> np.ndarray:
+    """Fourier energy (16) between every pair of predictions: moduli (H, V, 2K) -> (H, H, V)."""
+    moduli = moduli.astype(np.float32, copy=False)
+    sq = np.einsum("hvk,hvk->hv", moduli, moduli)
+    cross = np.einsum("hvk,gvk->hgv", moduli, moduli)
+    return np.maximum(sq[:, None, :] + sq[None, :, :] - 2.0 * cross, 0.0) / n
