@@ -224,6 +224,88 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def load_active_params(path: str | None):
+    """Active-recognition parameters from a YAML file (see config/active.yaml)."""
+    from .engine import ActiveParams
+
+    if not path:
+        return ActiveParams()
+    doc = read_yaml(path, ConfigError, "parameter file") or {}
+    if not isinstance(doc, dict):
+        raise ConfigError(f"parameter file {path} must hold a mapping")
+    return ActiveParams.from_dict(doc.get("active", doc))
+
+
+def summarise_episodes(outcomes: list, planner: str) -> dict:
+    """Figures of a set of episodes (the final line of `simulate`)."""
+    views = np.array([o.result.views for o in outcomes])
+    planning = [s.timings_ms["planning"] for o in outcomes for s in o.result.steps if s.plan is not None]
+    step_ms = [s.timings_ms["total"] for o in outcomes for s in o.result.steps]
+    reasons: dict[str, int] = {}
+    for o in outcomes:
+        reasons[str(o.result.stop_reason)] = reasons.get(str(o.result.stop_reason), 0) + 1
+    return {
+        "planner": planner,
+        "trials": len(outcomes),
+        "success_rate": float(np.mean([o.success for o in outcomes])),
+        "object_rate": float(np.mean([o.correct_object for o in outcomes])),
+        "mean_views": float(views.mean()),
+        "p95_views": float(np.percentile(views, 95)),
+        "moves_mean": float((views - 1).mean()),
+        "multi_view_share": float((views > 1).mean()),
+        "mean_planning_ms": float(np.mean(planning)) if planning else 0.0,
+        "mean_step_ms": float(np.mean(step_ms)),
+        "planning_share": float(np.sum(planning) / max(np.sum(step_ms), 1e-9)),
+        "median_held_out_iou": float(np.median([o.iou for o in outcomes])),
+        "stop_reasons": reasons,
+    }
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """Offline active-recognition episodes around rendered ground-truth objects."""
+    from .database import models_from_manifest
+    from .engine import Engine
+    from .episodes import VirtualCamera, random_truth, run_episode
+
+    if args.trials < 1:
+        raise ConfigError(f"--trials must be >= 1, got {args.trials}")
+    params = load_active_params(args.params)
+    if args.max_views is not None:
+        params = type(params)(**{**params.__dict__, "max_views": args.max_views})
+    if args.db:
+        db = load_database(args.db)
+    else:
+        config = default_config_path()
+        db = build_or_reuse(config, cache_dir() / f"{config.stem}_320.npz", progress=not args.json)
+    models = models_from_manifest(db.manifest)
+    if args.objects:
+        unknown = sorted(set(args.objects) - {m.name for m in models})
+        if unknown:
+            raise ConfigError(f"--objects not in the database: {unknown}")
+        models = [m for m in models if m.name in args.objects]
+    camera = intrinsics_for_fov(640, 480, 60.0)
+    engine = Engine(db, params, planner=args.planner, seed=args.seed)
+    rng = np.random.default_rng(args.seed)
+    starts = engine.sphere.directions[engine.reachability.mask(engine.sphere.directions)]
+    if len(starts) == 0:
+        raise ConfigError("no reachable viewpoint: check the reachability limits")
+    outcomes = []
+    for _ in range(args.trials):
+        truth = random_truth(models[int(rng.integers(len(models)))], rng)
+        vcam = VirtualCamera(truth, camera, params.reachability, rng, args.noise, engine.sphere.directions)
+        outcome = run_episode(engine, vcam, starts[int(rng.integers(len(starts)))], rng)
+        outcomes.append(outcome)
+        if args.json:
+            print(json.dumps(outcome.to_json()), flush=True)
+    summary = summarise_episodes(outcomes, args.planner)
+    if not args.json:
+        print(f"{args.planner}: {summary['success_rate']:.1%} success, {summary['mean_views']:.2f} views per episode "
+              f"(p95 {summary['p95_views']:.0f}), planning {summary['mean_planning_ms']:.2f} ms per step",
+              file=sys.stderr)
+    print(json.dumps(summary))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Argument parser of every sub-command."""
     parser = argparse.ArgumentParser(
@@ -270,6 +352,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--hfov", type=float, default=60.0, help="horizontal field of view, degrees")
     s.add_argument("--noise", type=float, default=3.0, help="sensor noise sigma, grey levels")
     s.set_defaults(func=cmd_render_scenes)
+
+    m = sub.add_parser("simulate", help="offline active-recognition episodes with a virtual camera")
+    m.add_argument("--db", help="database (default: the bundled objects, built or reused from the cache)")
+    m.add_argument("--planner", choices=["nbv", "random", "fixed"], default="nbv")
+    m.add_argument("--trials", type=int, default=20)
+    m.add_argument("--seed", type=int, default=0)
+    m.add_argument("--json", action="store_true", help="one JSON line per episode before the summary line")
+    m.add_argument("--params", help="active-recognition parameter YAML (see config/active.yaml)")
+    m.add_argument("--max-views", type=int, help="override the max_views stop rule")
+    m.add_argument("--objects", nargs="+", help="only these objects of the database")
+    m.add_argument("--noise", type=float, default=3.0, help="sensor noise sigma, grey levels")
+    m.set_defaults(func=cmd_simulate)
 
     d = sub.add_parser("demo", help="build or reuse the default database and recognise rendered scenes")
     d.add_argument("--config", help="objects YAML (default: the bundled config/objects.yaml)")

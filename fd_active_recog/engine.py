@@ -22,7 +22,7 @@ STOP_REASONS = ("single_hypothesis", "confidence_margin", "max_views", "no_reach
 
 
 # Wider single-view candidate sets than for one-shot recognition: the views decide.
-ACTIVE_RECOGNIZER = {"fine_ratio": 6.0, "fine_floor": 0.005, "max_candidates": 20}
+ACTIVE_RECOGNIZER = {"fine_ratio": 6.0, "fine_floor": 0.02, "max_candidates": 20}
 
 
 @dataclass(frozen=True)
@@ -160,13 +160,7 @@ class Engine:
         single = self.recognizer.recognize(image, camera, distance)
         timer.lap("recognize")
         k = len(self.steps)
-        centre = self.centre_estimate()
-        if self.requested is not None and centre is not None:
-            # The arm may stop short: learn that the requested view is out of reach.
-            got = T_world_cam[:3, 3] - centre
-            got /= np.linalg.norm(got)
-            if got @ self.requested < np.cos(np.radians(self.reachability.blocked_tolerance_deg)):
-                self.reachability.mark_unreachable(self.requested)
+        self.learn_reachability(T_world_cam)
         if single.contour is not None and single.contour.usable:
             scene = scene_contour(single.contour.polygon, camera, self.db.n_samples)
             obs = Observation(scene, scene.Z[self.db.k_index], T_world_cam)
@@ -198,6 +192,16 @@ class Engine:
         )
         self.steps.append(step)
         return step
+
+    def learn_reachability(self, T_world_cam: np.ndarray) -> None:
+        """The arm may stop short of a request: then the requested view is out of reach."""
+        centre = self.centre_estimate()
+        if self.requested is None or centre is None:
+            return
+        got = T_world_cam[:3, 3] - centre
+        got /= np.linalg.norm(got)
+        if got @ self.requested < np.cos(np.radians(self.reachability.blocked_tolerance_deg)):
+            self.reachability.mark_unreachable(self.requested)
 
     def _decide(self, classes: list, views: int, T_world_cam: np.ndarray) -> tuple[str | None, Plan | None]:
         p = self.params

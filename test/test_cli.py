@@ -126,3 +126,27 @@ def test_parameter_file_matches_the_defaults_and_bad_keys_fail(tmp_path):
     (tmp_path / "q.yaml").write_text("recognizer: {no_such_key: 1}")
     with pytest.raises(ConfigError, match="unknown"):
         load_recognizer_params(str(tmp_path / "q.yaml"))
+
+
+def test_simulate_prints_a_final_summary_line(workspace, capsys):
+    capsys.readouterr()
+    rc = main(["simulate", "--db", str(workspace / "db.npz"), "--planner", "nbv", "--trials", "2", "--seed", "1",
+               "--json", "--max-views", "3"])
+    assert rc == 0
+    lines = [json.loads(s) for s in capsys.readouterr().out.splitlines()]
+    assert len(lines) == 3
+    summary = lines[-1]
+    for key in ("success_rate", "mean_views", "p95_views", "mean_planning_ms"):
+        assert key in summary
+    assert all(1 <= line["views"] <= 3 for line in lines[:-1])
+
+
+def test_simulate_bad_configurations(workspace, tmp_path, capsys):
+    (tmp_path / "nowhere.yaml").write_text("active: {reachability: {elevation_min_deg: 89.99, elevation_max_deg: 90}}")
+    (tmp_path / "zero.yaml").write_text("active: {max_views: 0}")
+    db = str(workspace / "db.npz")
+    for extra in (["--params", str(tmp_path / "nowhere.yaml")], ["--params", str(tmp_path / "zero.yaml")],
+                  ["--trials", "0"], ["--objects", "teapot"]):
+        capsys.readouterr()
+        assert main(["simulate", "--db", db, *extra]) == 2, extra
+        assert capsys.readouterr().err.startswith("fd-active-recog: error:")

@@ -1,0 +1,33 @@
+# Active recognition (fd-active-recog simulate --params config/active.yaml): stop rules,
+# hypothesis costs, next-best-view planning and reachability. These are the defaults.
+active:
+  max_views: 6
+  confidence_margin: 12.0     # stop when the best class leads the next by this much cost
+  planner:
+    tie_tolerance: 0.1        # energies within 10 % of the best: take the shortest move
+    min_separation_deg: 5.0   # never revisit a viewpoint closer than this
+    max_pairs_hypotheses: 12
+    min_energy: 1.0e-5        # pairs never separated by more from a reachable view are ignored
+  hypotheses:
+    sigma_f: 0.01             # fine residual worth one unit of cost
+    sigma_scale: 0.08         # relative scale misfit worth one unit
+    sigma_position_deg: 1.5   # centre direction misfit worth one unit
+    max_view_cost: 50.0       # one view adds at most this much (robust to a bad view)
+    prune_margin: 25.0        # hypotheses this far behind the best are dropped
+    max_hypotheses: 24
+    duplicate_angle_deg: 12.0
+    duplicate_distance: 0.02
+    equivalence_energy: 1.2e-6
+    new_per_view: 8
+    fuse_max_angle_deg: 15.0
+    pose_class_deg: 25.0
+  recognizer:                 # single-view settings used inside episodes (see recognizer.yaml)
+    fine_ratio: 6.0
+    fine_floor: 0.02
+    max_candidates: 20
+  reachability:               # camera directions from the object centre the arm can reach
+    elevation_min_deg: 10.0
+    elevation_max_deg: 85.0
+    azimuth_min_deg: -180.0
+    azimuth_max_deg: 180.0
+    distance: 0.45
