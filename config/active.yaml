@@ -2,12 +2,12 @@
 # hypothesis costs, next-best-view planning and reachability. These are the defaults.
 active:
   max_views: 6
-  confidence_margin: 12.0     # stop when the best class leads the next by this much cost
+  confidence_margin: 6.0      # stop when the best class leads the next by this much cost
   planner:
     tie_tolerance: 0.1        # energies within 10 % of the best: take the shortest move
     min_separation_deg: 5.0   # never revisit a viewpoint closer than this
     max_pairs_hypotheses: 12
-    min_energy: 1.0e-5        # pairs never separated by more from a reachable view are ignored
+    min_energy: 3.0e-5        # pairs never separated by more from a reachable view are ignored
   hypotheses:
     sigma_f: 0.01             # fine residual worth one unit of cost
     sigma_scale: 0.08         # relative scale misfit worth one unit
@@ -31,3 +31,9 @@ active:
     azimuth_min_deg: -180.0
     azimuth_max_deg: 180.0
     distance: 0.45
+  final_refine: true          # refine the result's pose on the seen silhouettes (needs the meshes)
+  refine:
+    rotation_step_deg: 4.0
+    translation_step: 0.006
+    levels: 4
+    max_evaluations: 400

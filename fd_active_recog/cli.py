@@ -284,7 +284,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             raise ConfigError(f"--objects not in the database: {unknown}")
         models = [m for m in models if m.name in args.objects]
     camera = intrinsics_for_fov(640, 480, 60.0)
-    engine = Engine(db, params, planner=args.planner, seed=args.seed)
+    engine = Engine(db, params, planner=args.planner, seed=args.seed, models=models_from_manifest(db.manifest))
     rng = np.random.default_rng(args.seed)
     starts = engine.sphere.directions[engine.reachability.mask(engine.sphere.directions)]
     if len(starts) == 0:

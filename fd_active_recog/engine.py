@@ -13,9 +13,12 @@ import numpy as np
 from .camera import CameraIntrinsics
 from .database import Database
 from .errors import ConfigError
+from .geometry import make_transform
 from .hypotheses import HypothesisParams, HypothesisTracker, Observation
+from .models import ObjectModel
 from .nbv import Plan, Planner, PlannerParams, Reachability, camera_pose, scene_sphere
 from .recognizer import RecognizerParams, SingleViewRecognizer, Timer, scene_contour
+from .refine import ObservedView, RefineParams, refine_pose
 
 STOP_REASONS = ("single_hypothesis", "confidence_margin", "max_views", "no_reachable_view", "indistinguishable",
                 "no_object")
@@ -30,11 +33,13 @@ class ActiveParams:
     """Stop rules and the pieces of an episode."""
 
     max_views: int = 6
-    confidence_margin: float = 12.0  # best class ahead of the next by this much cost: stop
+    confidence_margin: float = 6.0  # best class ahead of the next by this much cost: stop
     planner: PlannerParams = field(default_factory=PlannerParams)
     hypotheses: HypothesisParams = field(default_factory=HypothesisParams)
     recognizer: RecognizerParams = field(default_factory=lambda: RecognizerParams(**ACTIVE_RECOGNIZER))
     reachability: Reachability = field(default_factory=Reachability)
+    final_refine: bool = True  # refine the result's pose on the seen silhouettes (needs the meshes)
+    refine: RefineParams = field(default_factory=RefineParams)
 
     def __post_init__(self) -> None:
         if self.max_views < 1:
@@ -52,6 +57,7 @@ class ActiveParams:
                 hypotheses=HypothesisParams(**(doc.pop("hypotheses", None) or {})),
                 recognizer=RecognizerParams.from_dict({**ACTIVE_RECOGNIZER, **(doc.pop("recognizer", None) or {})}),
                 reachability=Reachability.from_dict(doc.pop("reachability", None)),
+                refine=RefineParams(**(doc.pop("refine", None) or {})),
                 **doc,
             )
         except TypeError as exc:
@@ -99,6 +105,7 @@ class Result:
     stop_reason: str | None
     steps: list[Step]
     success: bool  # exactly one hypothesis class left
+    refinement: dict | None = None  # silhouette IoU on the seen views before and after refinement
 
     @property
     def views(self) -> int:
@@ -114,6 +121,7 @@ class Result:
             "success": self.success,
             "stop_reason": self.stop_reason,
             "views": self.views,
+            "refinement": self.refinement,
             "steps": [s.to_json() for s in self.steps],
         }
 
@@ -121,8 +129,16 @@ class Result:
 class Engine:
     """Owns one episode at a time: `observe`, `next_view`, `result`; `reset` starts another."""
 
-    def __init__(self, db: Database, params: ActiveParams = ActiveParams(), planner: str = "nbv", seed: int = 0):
+    def __init__(
+        self,
+        db: Database,
+        params: ActiveParams = ActiveParams(),
+        planner: str = "nbv",
+        seed: int = 0,
+        models: list[ObjectModel] | None = None,
+    ):
         self.db = db
+        self.models = models  # meshes in database order, for the final pose refinement
         self.params = params
         self.recognizer = SingleViewRecognizer(db, params.recognizer)
         self.sphere = scene_sphere(db)
@@ -140,6 +156,8 @@ class Engine:
         self.requested: np.ndarray | None = None
         self._next: np.ndarray | None = None
         self.stop_reason: str | None = None
+        self.seen: list[ObservedView] = []
+        self._result: Result | None = None
 
     @property
     def done(self) -> bool:
@@ -165,6 +183,7 @@ class Engine:
             scene = scene_contour(single.contour.polygon, camera, self.db.n_samples)
             obs = Observation(scene, scene.Z[self.db.k_index], T_world_cam)
             self.tracker.add_view(obs, single.candidates)
+            self.seen.append(ObservedView(single.contour.mask, camera, np.asarray(T_world_cam, float)))
         timer.lap("update")
         centre = self.centre_estimate()
         if centre is not None:
@@ -191,6 +210,7 @@ class Engine:
             timings_ms=timer.done(),
         )
         self.steps.append(step)
+        self._result = None
         return step
 
     def learn_reachability(self, T_world_cam: np.ndarray) -> None:
@@ -226,18 +246,29 @@ class Engine:
         return None if self.done else self._next
 
     def result(self) -> Result:
-        """Best hypothesis so far and why the episode ended."""
+        """Best hypothesis so far and why the episode ended (pose refined on the seen views)."""
+        if self._result is not None:
+            return self._result
         hyps = self.tracker.hypotheses
         if not hyps:
             return Result(None, None, None, self.stop_reason, self.steps, False)
         best = hyps[0]
         centre = np.asarray(self.db.manifest["objects"][best.object_index]["centre"])
+        T_world_centred = make_transform(best.R_world_obj, best.centre_world)
+        refined = None
+        if self.params.final_refine and self.models is not None and self.seen:
+            m = self.models[best.object_index]
+            T_world_centred, before, after = refine_pose(m.vertices, m.faces, T_world_centred, self.seen,
+                                                         self.params.refine)
+            refined = {"iou_before": round(before, 4), "iou_after": round(after, 4)}
         classes = self.tracker.classes(self.sphere.directions)
-        return Result(
+        self._result = Result(
             best.object,
             best.cost / max(len(best.costs), 1),
-            best.T_world_obj(centre),
+            T_world_centred @ make_transform(np.eye(3), -centre),
             self.stop_reason,
             self.steps,
             len(classes) == 1 or self.stop_reason == "confidence_margin",
+            refined,
         )
+        return self._result

@@ -257,16 +257,26 @@ class HypothesisTracker:
         hyps = self.hypotheses
         if not hyps:
             return []
-        rows = self.predicted_rows(hyps, directions_world)
-        energy = pair_energy(self.unit_moduli[rows], self.db.n_samples)  # (H, H, V)
         R = np.stack([h.R_world_obj for h in hyps])
         cos = (np.einsum("aji,bji->ab", R, R) - 1.0) / 2.0
         c = np.stack([h.centre_world for h in hyps])
         near = (cos > np.cos(np.radians(self.params.pose_class_deg))) & (
             np.linalg.norm(c[:, None] - c[None], axis=2) < 0.03
         )
-        indistinct = near | (np.median(energy, axis=2) < self.params.equivalence_energy)
-        same_object = np.array([[a.object_index == b.object_index for b in hyps] for a in hyps])
+        obj = np.array([h.object_index for h in hyps])
+        same_object = obj[:, None] == obj[None, :]
+        indistinct = near.copy()
+        # Energy (16) only where it can matter: same object, poses apart.
+        pa, pb = np.nonzero(np.triu(same_object & ~near, 1))
+        if len(pa):
+            involved = np.unique(np.concatenate([pa, pb]))
+            rows = self.predicted_rows([hyps[k] for k in involved], directions_world)
+            where = np.zeros(len(hyps), dtype=np.int64)
+            where[involved] = np.arange(len(involved))
+            diff = self.unit_moduli[rows[where[pa]]] - self.unit_moduli[rows[where[pb]]]
+            energy = np.einsum("pvk,pvk->pv", diff, diff) / self.db.n_samples
+            eq = np.median(energy, axis=1) < self.params.equivalence_energy
+            indistinct[pa[eq], pb[eq]] = indistinct[pb[eq], pa[eq]] = True
         groups: list[list[Hypothesis]] = []
         assigned = np.full(len(hyps), -1)
         for i in range(len(hyps)):  # hyps are sorted by cost: each class is led by its best

@@ -146,7 +146,7 @@ class PlannerParams:
     tie_tolerance: float = 0.1  # energies within this fraction of the best count as equal
     min_separation_deg: float = 5.0  # never revisit a viewpoint this close to one already used
     max_pairs_hypotheses: int = 12  # only the best hypotheses' classes enter (16)-(17)
-    min_energy: float = 1e-5  # pairs never separated by more than this from a reachable view are ignored
+    min_energy: float = 3e-5  # pairs never separated by more than this from a reachable view are ignored
 
 
 class Planner:

@@ -1,0 +1,68 @@
+"""Active-recognition benchmark (issue 3): NBV against random and fixed-order view selection.
+
+Runs the same episodes (same objects, orientations and start views, by seed) with each planner
+on the default objects and on a hard set, and prints success, views per episode, the move
+reduction of NBV against random, and planning time and its share of a step.
+
+    .venv/bin/python bench/episodes.py [--trials 200] [--hard-trials 100] [--seed 0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+from common import CAMERA, ROOT, table
+
+from fd_active_recog.cli import build_or_reuse, cache_dir, summarise_episodes
+from fd_active_recog.database import models_from_manifest
+from fd_active_recog.engine import ActiveParams, Engine
+from fd_active_recog.episodes import VirtualCamera, random_truth, run_episode
+
+
+def run_set(config_name: str, trials: int, seed: int) -> list[dict]:
+    config = ROOT / "config" / config_name
+    db = build_or_reuse(config, cache_dir() / f"{config.stem}_320.npz", progress=False)
+    models = models_from_manifest(db.manifest)
+    params = ActiveParams()
+    rows = []
+    for planner in ("nbv", "random", "fixed"):
+        engine = Engine(db, params, planner=planner, seed=seed, models=models)
+        starts = engine.sphere.directions[engine.reachability.mask(engine.sphere.directions)]
+        rng = np.random.default_rng(seed)  # the same episodes for every planner
+        outcomes = []
+        for _ in range(trials):
+            truth = random_truth(models[int(rng.integers(len(models)))], rng)
+            start = starts[int(rng.integers(len(starts)))]
+            episode_rng = np.random.default_rng(rng.integers(1 << 31))
+            vcam = VirtualCamera(truth, CAMERA, params.reachability, episode_rng, 3.0, engine.sphere.directions)
+            outcomes.append(run_episode(engine, vcam, start, episode_rng))
+        s = summarise_episodes(outcomes, planner)
+        print(json.dumps({"set": config.stem, **s}), flush=True)
+        rows.append({"set": config.stem, **s})
+    nbv, rnd = rows[0], rows[1]
+    if rnd["moves_mean"] > 0:
+        reduction = 1.0 - nbv["moves_mean"] / rnd["moves_mean"]
+        print(f"{config.stem}: NBV needs {reduction:.1%} fewer moves than random "
+              f"({nbv['moves_mean']:.3f} vs {rnd['moves_mean']:.3f} per episode)")
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trials", type=int, default=200)
+    ap.add_argument("--hard-trials", type=int, default=100)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    rows = run_set("objects.yaml", args.trials, args.seed)
+    if args.hard_trials:
+        rows += run_set("hard_set.yaml", args.hard_trials, args.seed)
+    print("\n## Episodes: NBV against random and fixed scan order (same episodes per planner)")
+    print(table(rows, ["set", "planner", "trials", "success_rate", "object_rate", "mean_views", "p95_views",
+                       "multi_view_share", "moves_mean", "mean_planning_ms", "mean_step_ms", "planning_share",
+                       "median_held_out_iou"]))
+
+
+if __name__ == "__main__":
+    main()
