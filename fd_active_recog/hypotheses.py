@@ -175,29 +175,37 @@ class HypothesisTracker:
     def estimate(self, hyps: list[Hypothesis], obs: Observation) -> list[tuple[np.ndarray, np.ndarray]]:
         """Each hypothesis' own pose from this view: a free pose fit (9)-(11) on the database
         views it predicts (nearest and neighbours), blended by fit, in world coordinates."""
+        if not hyps:
+            return []
         db = self.db
         T_world_cam = obs.T_world_cam
         cam_pos = T_world_cam[:3, 3]
+        R = np.stack([h.R_world_obj for h in hyps])
+        c = np.stack([h.centre_world for h in hyps])
+        obj = np.array([h.object_index for h in hyps])
+        to_cam = cam_pos - c
+        d_obj = np.einsum("hji,hj->hi", R, to_cam / np.linalg.norm(to_cam, axis=1)[:, None])
+        nearest = np.argmax(d_obj @ db.directions.T, axis=1)
+        views = np.concatenate([nearest[:, None], db.neighbours[nearest]], axis=1)  # (H, M)
+        rows = np.where(views >= 0, db.lookup[obj[:, None], np.maximum(views, 0)], -1)
+        valid = rows >= 0
+        _, q_flat, f_flat = pose_search(obs.Zh, db.S[rows[valid]], db.k_index, db.n_samples)
+        F = np.full(rows.shape, np.inf)
+        Q = np.ones(rows.shape, complex)
+        F[valid], Q[valid] = f_flat, q_flat
         out = []
-        for h in hyps:
-            d_obj = h.R_world_obj.T @ (cam_pos - h.centre_world)
-            v0 = int(np.argmax(db.directions @ (d_obj / np.linalg.norm(d_obj))))
-            views = np.concatenate([[v0], db.neighbours[v0][db.neighbours[v0] >= 0]])
-            rows = db.lookup[h.object_index, views]
-            keep = rows >= 0
-            views, rows = views[keep], rows[keep]
-            _, q, f = pose_search(obs.Zh, db.S[rows], db.k_index, db.n_samples)
+        for h, f, q, v, r in zip(hyps, F, Q, views, rows, strict=True):
             b = int(np.argmin(f))
-            centre_v = obs.scene.Z[0] / db.n_samples - q[b] * db.centroid[rows[b]]
+            centre_v = obs.scene.Z[0] / db.n_samples - q[b] * db.centroid[r[b]]
             ray = np.array([centre_v.real, centre_v.imag, 1.0])
             ray /= np.linalg.norm(ray)
             R_cam_lcam = obs.scene.R_cam_vcam @ rotation_between(np.array([0.0, 0.0, 1.0]), ray)
-            R_world_obj = T_world_cam[:3, :3] @ R_cam_lcam @ rot_z(np.angle(q)) @ self.R_dbcam_obj[views]
-            w = np.where(f <= 2.0 * f[b] + 1e-6, 1.0 / np.maximum(f, 1e-9), 0.0)
-            R = chordal_mean(R_world_obj, w / w.sum())
+            ok = np.isfinite(f)
+            R_world = T_world_cam[:3, :3] @ R_cam_lcam @ rot_z(np.angle(q[ok])) @ self.R_dbcam_obj[v[ok]]
+            w = np.where(f[ok] <= 2.0 * f[b] + 1e-6, 1.0 / np.maximum(f[ok], 1e-9), 0.0)
             depth = self.distance[h.object_index] / abs(q[b])
             centre = cam_pos + T_world_cam[:3, :3] @ (obs.scene.R_cam_vcam @ (depth * ray))
-            out.append((R, centre))
+            out.append((chordal_mean(R_world, w / w.sum()), centre))
         return out
 
     # -- bookkeeping ------------------------------------------------------------------------
@@ -232,16 +240,15 @@ class HypothesisTracker:
         self._prune()
 
     def _duplicate(self, new: Hypothesis) -> bool:
+        """True when a hypothesis of the same object already sits at (nearly) this pose."""
         p = self.params
-        for h in self.hypotheses:
-            if h.object_index != new.object_index:
-                continue
-            cos = (np.trace(h.R_world_obj.T @ new.R_world_obj) - 1) / 2
-            if cos > np.cos(np.radians(p.duplicate_angle_deg)) and (
-                np.linalg.norm(h.centre_world - new.centre_world) < p.duplicate_distance
-            ):
-                return True
-        return False
+        same = [h for h in self.hypotheses if h.object_index == new.object_index]
+        if not same:
+            return False
+        R = np.stack([h.R_world_obj for h in same])
+        cos = (np.einsum("hij,ij->h", R, new.R_world_obj) - 1.0) / 2.0
+        dist = np.linalg.norm(np.stack([h.centre_world for h in same]) - new.centre_world, axis=1)
+        return bool(np.any((cos > np.cos(np.radians(p.duplicate_angle_deg))) & (dist < p.duplicate_distance)))
 
     def _prune(self) -> None:
         p = self.params
@@ -265,18 +272,22 @@ class HypothesisTracker:
         )
         obj = np.array([h.object_index for h in hyps])
         same_object = obj[:, None] == obj[None, :]
-        indistinct = near.copy()
-        # Energy (16) only where it can matter: same object, poses apart.
-        pa, pb = np.nonzero(np.triu(same_object & ~near, 1))
-        if len(pa):
-            involved = np.unique(np.concatenate([pa, pb]))
-            rows = self.predicted_rows([hyps[k] for k in involved], directions_world)
-            where = np.zeros(len(hyps), dtype=np.int64)
-            where[involved] = np.arange(len(involved))
-            diff = self.unit_moduli[rows[where[pa]]] - self.unit_moduli[rows[where[pb]]]
-            energy = np.einsum("pvk,pvk->pv", diff, diff) / self.db.n_samples
-            eq = np.median(energy, axis=1) < self.params.equivalence_energy
-            indistinct[pa[eq], pb[eq]] = indistinct[pb[eq], pa[eq]] = True
+        indistinct = near & same_object
+        # Energy (16) only where it can matter: same object, poses apart; per object, all pairs
+        # at once as one batched matrix product over the viewpoints. The median is robust, so a
+        # quarter of the viewpoints (one child face per parent of the tessellation) suffices.
+        directions = directions_world[::4] if len(directions_world) >= 80 else directions_world
+        for o in np.unique(obj):
+            members = np.nonzero(obj == o)[0]
+            if len(members) < 2 or near[np.ix_(members, members)].all():
+                continue
+            rows = self.predicted_rows([hyps[k] for k in members], directions)  # (m, V)
+            M = np.transpose(self.unit_moduli[rows], (1, 0, 2))  # (V, m, 2K)
+            gram = M @ np.transpose(M, (0, 2, 1))  # (V, m, m)
+            sq = np.einsum("vii->vi", gram)
+            energy = np.maximum(sq[:, :, None] + sq[:, None, :] - 2 * gram, 0) / self.db.n_samples
+            eq = np.median(energy, axis=0) < self.params.equivalence_energy
+            indistinct[np.ix_(members, members)] |= eq
         groups: list[list[Hypothesis]] = []
         assigned = np.full(len(hyps), -1)
         for i in range(len(hyps)):  # hyps are sorted by cost: each class is led by its best
