@@ -12,7 +12,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .camera import CameraIntrinsics, intrinsics_for_fov, load_camera_info
+from .camera import intrinsics_for_fov, load_camera_info
 from .contour import validate_image
 from .database import BuildSettings, Database, build_database, load_database
 from .errors import ConfigError, FdError, ImageError
@@ -189,39 +189,15 @@ def cmd_render_scenes(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """Main job on the bundled objects: build or reuse the database, recognise rendered scenes."""
-    from .scenes import SceneRenderer, random_pose
-
+    """Main job on the bundled objects: build or reuse the database, then run active-recognition
+    episodes (next best view) around rendered objects and print each result and a summary."""
     config = Path(args.config) if args.config else default_config_path()
     db_path = cache_dir() / f"{config.stem}_{args.views}.npz"
     print(f"database: {db_path}", file=sys.stderr)
-    db = build_or_reuse(config, db_path, args.views)
-    models, _ = load_objects_config(config)
-    camera: CameraIntrinsics = intrinsics_for_fov(640, 480, 60.0)
-    renderer = SceneRenderer(camera)
-    recognizer = SingleViewRecognizer(db)
-    rng = np.random.default_rng(args.seed)
-    right = 0
-    for i in range(args.count):
-        model = models[i % len(models)]
-        scene = renderer.render(model, random_pose(rng, camera), rng)
-        result = recognizer.recognize(scene.image, camera)
-        best = result.candidates[0].object if result.candidates else None
-        right += best == model.name
-        print(
-            json.dumps(
-                {
-                    "truth": model.name,
-                    "recognised": best,
-                    "correct": best == model.name,
-                    "candidate_objects": result.objects,
-                    "total_ms": result.timings_ms["total"],
-                }
-            ),
-            flush=True,
-        )
-    print(json.dumps({"images": args.count, "top1": right / max(args.count, 1), "database": str(db_path)}))
-    return 0
+    build_or_reuse(config, db_path, args.views)
+    sim = argparse.Namespace(db=str(db_path), planner=args.planner, trials=args.count, seed=args.seed, json=True,
+                             params=None, max_views=None, objects=None, noise=3.0)
+    return cmd_simulate(sim)
 
 
 def load_active_params(path: str | None):
@@ -365,11 +341,12 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--noise", type=float, default=3.0, help="sensor noise sigma, grey levels")
     m.set_defaults(func=cmd_simulate)
 
-    d = sub.add_parser("demo", help="build or reuse the default database and recognise rendered scenes")
+    d = sub.add_parser("demo", help="build or reuse the default database and run active-recognition episodes")
     d.add_argument("--config", help="objects YAML (default: the bundled config/objects.yaml)")
     d.add_argument("--views", type=int, default=320)
-    d.add_argument("--count", type=int, default=19)
+    d.add_argument("--count", type=int, default=19, help="episodes")
     d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--planner", choices=["nbv", "random", "fixed"], default="nbv")
     d.set_defaults(func=cmd_demo)
     return parser
 
