@@ -128,14 +128,17 @@ def cmd_build_db(args: argparse.Namespace) -> int:
     return 0
 
 
-def load_recognizer_params(path: str | None) -> RecognizerParams:
-    """Recognizer parameters from a YAML file (`recognizer:` block or a bare mapping)."""
-    if not path:
-        return RecognizerParams()
+def read_param_block(path: str, block: str) -> dict:
+    """The `block:` mapping of a parameter YAML file (or the whole file when it has no such key)."""
     doc = read_yaml(path, ConfigError, "parameter file") or {}
     if not isinstance(doc, dict):
         raise ConfigError(f"parameter file {path} must hold a mapping")
-    return RecognizerParams.from_dict(doc.get("recognizer", doc))
+    return doc.get(block, doc)
+
+
+def load_recognizer_params(path: str | None) -> RecognizerParams:
+    """Recognizer parameters from a YAML file (`recognizer:` block or a bare mapping)."""
+    return RecognizerParams.from_dict(read_param_block(path, "recognizer")) if path else RecognizerParams()
 
 
 def cmd_recognize(args: argparse.Namespace) -> int:
@@ -204,12 +207,7 @@ def load_active_params(path: str | None):
     """Active-recognition parameters from a YAML file (see config/active.yaml)."""
     from .engine import ActiveParams
 
-    if not path:
-        return ActiveParams()
-    doc = read_yaml(path, ConfigError, "parameter file") or {}
-    if not isinstance(doc, dict):
-        raise ConfigError(f"parameter file {path} must hold a mapping")
-    return ActiveParams.from_dict(doc.get("active", doc))
+    return ActiveParams.from_dict(read_param_block(path, "active")) if path else ActiveParams()
 
 
 def summarise_episodes(outcomes: list, planner: str) -> dict:
