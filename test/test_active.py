@@ -244,3 +244,66 @@ def test_camera_pose_looks_at_the_centre():
     np.testing.assert_allclose(T[:3, 3], [0.1, 0.2, 0.5])
     np.testing.assert_allclose(T[:3, 2], [0, 0, -1], atol=1e-12)
     np.testing.assert_allclose(look_at_rotation(np.array([0, 0, -1.0])), T[:3, :3], atol=1e-12)
+
+
+def observe_view(active_db, camera, vcam, direction):
+    from fd_active_recog.hypotheses import Observation
+    from fd_active_recog.recognizer import SingleViewRecognizer, scene_contour
+
+    image, T = vcam.capture(camera_pose(np.zeros(3), direction / np.linalg.norm(direction), 0.45))
+    single = SingleViewRecognizer(active_db).recognize(image, camera)
+    scene = scene_contour(single.contour.polygon, camera, active_db.n_samples)
+    return Observation(scene, scene.Z[active_db.k_index], T), single.candidates
+
+
+def test_a_late_hypothesis_is_scored_on_earlier_views_and_poses_fuse(active_db, active_models, camera):
+    bunny = model(active_models, "bunny")
+    vcam = VirtualCamera(Truth(bunny, np.eye(4)), camera, Reachability(elevation_min_deg=-90),
+                         np.random.default_rng(2))
+    tr = tracker_with(active_db, [])
+    obs1, _ = observe_view(active_db, camera, vcam, np.array([0.6, 0.2, 0.7]))
+    tr.add_view(obs1, [])  # as if the first view's candidates had all been pruned wrongly
+    assert tr.hypotheses == []
+    obs2, cands2 = observe_view(active_db, camera, vcam, np.array([-0.3, 0.6, 0.6]))
+    tr.add_view(obs2, cands2)
+    best = tr.hypotheses[0]
+    assert best.object == "bunny" and len(best.costs) == 2 and best.born == 1
+    assert best.costs[0] < 10  # the true pose also explains the view it did not come from
+    obs3, cands3 = observe_view(active_db, camera, vcam, np.array([0.1, -0.7, 0.7]))
+    tr.add_view(obs3, cands3)
+    best = tr.hypotheses[0]
+    assert best.object == "bunny" and len(best.estimates) >= 2  # fused with another view's estimate
+    from fd_active_recog.geometry import rotation_angle_deg
+
+    assert rotation_angle_deg(best.R_world_obj, np.eye(3)) < 10
+    assert np.linalg.norm(best.centre_world) < 0.01
+    costs = [h.cost for h in tr.hypotheses]
+    assert costs == sorted(costs) and costs[-1] <= costs[0] + tr.params.prune_margin
+
+
+def test_duplicates_are_not_added_twice(active_db, active_models, camera):
+    bunny = model(active_models, "bunny")
+    vcam = VirtualCamera(Truth(bunny, np.eye(4)), camera, Reachability(elevation_min_deg=-90),
+                         np.random.default_rng(2))
+    tr = tracker_with(active_db, [])
+    obs, cands = observe_view(active_db, camera, vcam, np.array([0.6, 0.2, 0.7]))
+    tr.add_view(obs, cands)
+    n = len(tr.hypotheses)
+    tr.add_view(obs, cands)  # the same view again brings nothing new
+    assert len(tr.hypotheses) <= n
+
+
+def test_hypothesis_rotation_agrees_with_the_sphere_alignment(active_db, active_models, camera):
+    bunny = model(active_models, "bunny")
+    vcam = VirtualCamera(Truth(bunny, np.eye(4)), camera, Reachability(elevation_min_deg=-90),
+                         np.random.default_rng(2))
+    d = np.array([0.6, 0.2, 0.7]) / np.linalg.norm([0.6, 0.2, 0.7])
+    obs, cands = observe_view(active_db, camera, vcam, d)
+    tr = tracker_with(active_db, [])
+    h = tr.from_candidates(cands[:1], obs.T_world_cam, 0)[0]
+    n_model = active_db.directions[cands[0].view]
+    # (12)-(15): R1 takes the candidate's model viewpoint onto the camera's scene position; the
+    # hypothesis rotation (model frame -> world) does the same up to the database's view spacing.
+    R1 = alignment_rotation(n_model, d, 0.0)
+    np.testing.assert_allclose(R1 @ n_model, d, atol=1e-9)
+    assert np.degrees(np.arccos(np.clip((h.R_world_obj @ n_model) @ d, -1, 1))) < 12
