@@ -234,7 +234,9 @@ class Engine:
         if views >= p.max_views:
             return "max_views", None
         current = T_world_cam[:3, 3] - classes[0][0].centre_world
-        plan = self.planner.plan(self.tracker, self.visited, current / np.linalg.norm(current), classes)
+        # Only the classes that keep the margin rule from firing matter for the next view.
+        plausible = [c for c in classes if c[0].cost - classes[0][0].cost < p.confidence_margin]
+        plan = self.planner.plan(self.tracker, self.visited, current / np.linalg.norm(current), plausible)
         if plan.direction is None:
             return plan.reason, plan
         if plan.separable_pairs == 0:
