@@ -10,6 +10,10 @@ PACKAGE = "fd_active_recog"
 # underscore name that `ros2 run fd_active_recog <exe>` finds in lib/fd_active_recog/.
 EXECUTABLES = {
     "fd-active-recog": "fd_active_recog.cli:main",
+    "fd-recognizer": "fd_active_recog.ros.recognizer_node:main",
+    "recognizer": "fd_active_recog.ros.recognizer_node:main",
+    "fd-virtual-camera": "fd_active_recog.ros.virtual_camera_node:main",
+    "virtual_camera": "fd_active_recog.ros.virtual_camera_node:main",
 }
 
 setup(

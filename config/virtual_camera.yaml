@@ -1,0 +1,19 @@
+# ROS parameters of the virtual camera node (a rendered camera around one known object):
+#   fd-virtual-camera --ros-args --params-file config/virtual_camera.yaml
+virtual_camera:
+  ros__parameters:
+    config: ""                # objects YAML; empty: the bundled config/objects.yaml
+    object: ""                # empty: a random object of the config
+    seed: 0                   # object choice and orientation
+    rate: 10.0                # frames per second
+    encoding: rgb8            # rgb8, bgr8 or mono8
+    width: 640
+    height: 480
+    hfov_deg: 60.0
+    noise: 3.0
+    distance: 0.45            # m from the object centre
+    start_direction: [0.5, 0.3, 0.8]
+    elevation_min_deg: 10.0   # reachable viewpoints: requests outside go to the nearest inside
+    elevation_max_deg: 85.0
+    frame_id: camera_optical
+    world_frame: world

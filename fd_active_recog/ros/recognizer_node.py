@@ -1,0 +1,268 @@
+"""Recognizer node: pairs camera images with camera poses, runs active-recognition episodes on
+`~/recognize` (std_srvs/Trigger) and asks for next views on `next_view`."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ..database import load_database, models_from_manifest
+from ..engine import Engine
+from ..errors import FdError
+from .conversions import (
+    array_to_image,
+    camera_info_to_intrinsics,
+    image_to_array,
+    pose_stamped,
+    pose_to_matrix,
+    stamp_ns,
+)
+from .node_main import spin_node
+from .qos import COMMAND, SENSOR
+
+
+class EpisodeError(Exception):
+    """An episode could not go on (no data in time, bad data); the message says why."""
+
+
+class RecognizerNode(Node):
+    """Thin adapter: messages in, Engine calls, messages and a JSON answer out."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("recognizer", **kwargs)
+        self.declare_parameter("database", "")
+        self.declare_parameter("params_file", "")
+        self.declare_parameter("planner", "nbv")
+        self.declare_parameter("seed", 0)
+        self.declare_parameter("world_frame", "world")
+        self.declare_parameter("image_timeout", 5.0)  # s to wait for the first (image, pose) pair
+        self.declare_parameter("move_timeout", 20.0)  # s to wait for the camera to settle at a new view
+        self.declare_parameter("settle_frames", 2)  # consecutive frames with a still camera
+        self.declare_parameter("settle_translation", 0.002)  # m
+        self.declare_parameter("settle_rotation_deg", 0.5)
+        self.declare_parameter("pair_tolerance", 0.001)  # s between image and pose stamps
+        self.declare_parameter("refine_pose", True)
+
+        sensors = MutuallyExclusiveCallbackGroup()
+        # Reentrant: a second trigger must run (and be refused) while an episode holds the first.
+        service = ReentrantCallbackGroup()
+        self._lock = threading.Lock()
+        self._new_frame = threading.Condition(self._lock)
+        self._images: deque = deque(maxlen=30)
+        self._poses: deque = deque(maxlen=300)
+        self._camera_info: CameraInfo | None = None
+        self.create_subscription(Image, "camera/image_raw", self._on_image, SENSOR, callback_group=sensors)
+        self.create_subscription(CameraInfo, "camera/camera_info", self._on_info, SENSOR, callback_group=sensors)
+        self.create_subscription(PoseStamped, "camera/pose", self._on_pose, SENSOR, callback_group=sensors)
+        self.next_view_pub = self.create_publisher(PoseStamped, "next_view", COMMAND)
+        self.object_pose_pub = self.create_publisher(PoseStamped, "~/object_pose", COMMAND)
+        self.hypotheses_pub = self.create_publisher(MarkerArray, "~/hypotheses", COMMAND)
+        self.debug_pub = self.create_publisher(Image, "~/debug_image", SENSOR)
+        self.steps_pub = self.create_publisher(String, "~/steps", COMMAND)
+        self.create_service(Trigger, "~/recognize", self._on_recognize, callback_group=service)
+        self._episode = threading.Lock()
+        self._engine: Engine | None = None
+        self._engine_key: tuple | None = None
+        self.get_logger().info("ready: call ~/recognize to run an episode")
+
+    # -- sensor side ----------------------------------------------------------------------
+    def _on_image(self, msg: Image) -> None:
+        with self._lock:
+            self._images.append((stamp_ns(msg.header.stamp), msg))
+            self._new_frame.notify_all()
+
+    def _on_pose(self, msg: PoseStamped) -> None:
+        with self._lock:
+            self._poses.append((stamp_ns(msg.header.stamp), msg))
+            self._new_frame.notify_all()
+
+    def _on_info(self, msg: CameraInfo) -> None:
+        with self._lock:
+            self._camera_info = msg
+
+    def _pairs_after(self, after_ns: int) -> list[tuple[int, Image, np.ndarray]]:
+        """(stamp, image, T_world_cam) of images newer than `after_ns` with a pose of the same stamp."""
+        tol = int(self.get_parameter("pair_tolerance").value * 1e9)
+        poses = list(self._poses)
+        out = []
+        for stamp, img in self._images:
+            if stamp <= after_ns:
+                continue
+            match = [p for s, p in poses if abs(s - stamp) <= tol]
+            if match:
+                out.append((stamp, img, pose_to_matrix(match[-1].pose)))
+        return out
+
+    def _wait_for_view(self, after_ns: int, timeout: float, settle: bool) -> tuple[int, Image, np.ndarray]:
+        """The first (image, pose) pair after `after_ns`; with `settle`, the first one taken once the
+        camera has stood still for `settle_frames` frames (the arm has arrived, or stopped short)."""
+        need = int(self.get_parameter("settle_frames").value) if settle else 1
+        max_t = float(self.get_parameter("settle_translation").value)
+        max_r = np.radians(float(self.get_parameter("settle_rotation_deg").value))
+        deadline = time.monotonic() + timeout
+        with self._lock:
+            while True:
+                pairs = self._pairs_after(after_ns)
+                if len(pairs) >= need:
+                    run = 1
+                    for (_, _, a), (_, _, b) in zip(pairs[:-1], pairs[1:], strict=True):
+                        still = np.linalg.norm(a[:3, 3] - b[:3, 3]) < max_t and (
+                            np.arccos(np.clip((np.trace(a[:3, :3].T @ b[:3, :3]) - 1) / 2, -1, 1)) < max_r
+                        )
+                        run = run + 1 if still else 1
+                    if run >= need:
+                        return pairs[-1]
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    what = "camera standing still" if settle else "image with a matching camera pose"
+                    raise EpisodeError(
+                        f"no {what} on camera/image_raw + camera/pose within {timeout:.1f} s"
+                        + ("" if pairs else f" (images buffered: {len(self._images)}, poses: {len(self._poses)})")
+                    )
+                self._new_frame.wait(min(remaining, 0.1))
+
+    # -- episode ----------------------------------------------------------------------------
+    def _get_engine(self) -> Engine:
+        from ..cli import load_active_params
+
+        path = str(self.get_parameter("database").value)
+        if not path:
+            raise EpisodeError("parameter 'database' is not set")
+        params_file = str(self.get_parameter("params_file").value) or None
+        planner = str(self.get_parameter("planner").value)
+        p = Path(path)
+        key = (path, p.stat().st_mtime if p.exists() else None, params_file, planner)
+        if self._engine is None or key != self._engine_key:
+            db = load_database(path)
+            params = load_active_params(params_file)
+            models = None
+            if bool(self.get_parameter("refine_pose").value):
+                try:
+                    models = models_from_manifest(db.manifest)
+                except FdError as exc:
+                    self.get_logger().warn(f"final pose refinement off: {exc}")
+            self._engine = Engine(db, params, planner, int(self.get_parameter("seed").value), models)
+            self._engine_key = key
+        return self._engine
+
+    def _on_recognize(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        if not self._episode.acquire(blocking=False):
+            response.success = False
+            response.message = json.dumps({"error": "an episode is already running; wait for its answer"})
+            return response
+        try:
+            doc = self._run_episode()
+            response.success = bool(doc["success"])
+        except (EpisodeError, FdError, ValueError) as exc:
+            self.get_logger().error(f"recognition failed: {exc}")
+            doc = {"success": False, "error": str(exc)}
+            response.success = False
+        finally:
+            self._episode.release()
+        response.message = json.dumps(doc)
+        return response
+
+    def _run_episode(self) -> dict:
+        t0 = time.perf_counter()
+        engine = self._get_engine()
+        engine.reset()
+        world = str(self.get_parameter("world_frame").value)
+        after = self.get_clock().now().nanoseconds
+        stamp, img_msg, T = self._wait_for_view(after, float(self.get_parameter("image_timeout").value), settle=False)
+        views = []
+        while True:
+            with self._lock:
+                info = self._camera_info
+            if info is None:
+                raise EpisodeError("no camera_info received on camera/camera_info")
+            camera = camera_info_to_intrinsics(info)
+            image = image_to_array(img_msg)
+            step = engine.observe(image, camera, T)
+            views.append({"stamp_ns": stamp, "camera_pose": {"matrix": T.tolist()}})
+            self._publish_step(step, image, img_msg)
+            nxt = engine.next_view()
+            if nxt is None:
+                break
+            requested_at = self.get_clock().now()
+            self.next_view_pub.publish(pose_stamped(nxt, world, requested_at.to_msg()))
+            self.get_logger().info(f"step {step.index}: {len(step.classes)} classes left, next view requested")
+            stamp, img_msg, T = self._wait_for_view(
+                requested_at.nanoseconds, float(self.get_parameter("move_timeout").value), settle=True
+            )
+        result = engine.result()
+        doc = result_document(result, views, time.perf_counter() - t0)
+        if result.T_world_obj is not None:
+            self.object_pose_pub.publish(pose_stamped(result.T_world_obj, world, self.get_clock().now().to_msg()))
+        self.get_logger().info(f"episode done: {doc['object']} ({doc['stop_reason']}, {len(views)} views)")
+        return doc
+
+    def _publish_step(self, step, image: np.ndarray, img_msg: Image) -> None:
+        self.steps_pub.publish(String(data=json.dumps(step.to_json())))
+        engine = self._engine
+        markers = MarkerArray()
+        for i, h in enumerate(engine.tracker.hypotheses[:10]):
+            m = Marker()
+            m.header.frame_id = str(self.get_parameter("world_frame").value)
+            m.header.stamp = img_msg.header.stamp
+            m.ns, m.id, m.type, m.action = "hypotheses", i, Marker.TEXT_VIEW_FACING, Marker.ADD
+            m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in h.centre_world)
+            m.pose.position.z += 0.05 * (i + 1)
+            m.scale.z = 0.02
+            m.color.r, m.color.g, m.color.b, m.color.a = 1.0, 1.0 - min(i / 10, 1.0), 0.2, 1.0
+            m.text = f"{h.object} {h.cost:.1f}"
+            markers.markers.append(m)
+        self.hypotheses_pub.publish(markers)
+        if self.debug_pub.get_subscription_count() > 0:
+            self.debug_pub.publish(debug_overlay(image, engine, img_msg))
+
+
+def debug_overlay(image: np.ndarray, engine: Engine, img_msg: Image) -> Image:
+    """The camera image with the extracted contour (green)."""
+    import cv2
+
+    canvas = np.ascontiguousarray(image if image.ndim == 3 else np.dstack([image] * 3))
+    if engine.seen:
+        mask = engine.seen[-1].mask
+        contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        cv2.drawContours(canvas, contours, -1, (0, 255, 0), 2)
+    return array_to_image(canvas, "rgb8", img_msg.header.frame_id, img_msg.header.stamp)
+
+
+def result_document(result, views: list[dict], seconds: float) -> dict:
+    """The JSON answer of `~/recognize` (schema in the README)."""
+    from scipy.spatial.transform import Rotation
+
+    pose = None
+    if result.T_world_obj is not None:
+        T = result.T_world_obj
+        pose = {"matrix": T.tolist(), "position": T[:3, 3].tolist(),
+                "orientation": Rotation.from_matrix(T[:3, :3]).as_quat().tolist()}
+    return {
+        "success": result.success,
+        "object": result.object,
+        "score": result.score,
+        "object_pose": pose,
+        "stop_reason": result.stop_reason,
+        "views": views,
+        "candidates_per_step": [s.classes for s in result.steps],
+        "refinement": result.refinement,
+        "timings_ms": {"episode": round(seconds * 1e3, 2),
+                       "steps": [s.timings_ms for s in result.steps]},
+    }
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console entry point (`fd-recognizer`, `ros2 run fd_active_recog recognizer`)."""
+    return spin_node(RecognizerNode, args)

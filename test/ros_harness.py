@@ -1,0 +1,99 @@
+"""Multi-process ROS 2 tests over loopback DDS: each test its own domain, nodes as real processes."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+BIN = Path(sys.executable).parent
+_domains = itertools.count((os.getpid() * 7) % 60 + 20)
+
+
+def ros_env(domain: int) -> dict:
+    env = dict(os.environ)
+    # A child that inherits the bootstrap flag without LD_LIBRARY_PATH cannot load rcl: let it bootstrap.
+    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
+    env.update(
+        ROS_DOMAIN_ID=str(domain),
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        FASTRTPS_DEFAULT_PROFILES_FILE=str(ROOT / "config" / "fastdds_fast_discovery.xml"),
+        PYOPENGL_PLATFORM=os.environ.get("PYOPENGL_PLATFORM", "egl"),
+        PYTHONUNBUFFERED="1",
+    )
+    return env
+
+
+class RosSession:
+    """A DDS domain for one test: starts node processes, calls services, cleans up."""
+
+    def __init__(self, tmp_path: Path) -> None:
+        import rclpy
+
+        self.domain = next(_domains)
+        self.env = ros_env(self.domain)
+        self.tmp = tmp_path
+        self.procs: list[tuple[subprocess.Popen, Path]] = []
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = self.env["FASTRTPS_DEFAULT_PROFILES_FILE"]
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=self.domain)
+        self.node = rclpy.create_node(f"test_client_{self.domain}", context=self.context)
+
+    def start(self, exe: str, *ros_args: str) -> subprocess.Popen:
+        log = self.tmp / f"{exe}_{len(self.procs)}.log"
+        cmd = [str(BIN / exe), "--ros-args", *ros_args]
+        proc = subprocess.Popen(cmd, env=self.env, stdout=log.open("w"), stderr=subprocess.STDOUT,
+                                start_new_session=True)
+        self.procs.append((proc, log))
+        return proc
+
+    def stop(self, proc: subprocess.Popen) -> None:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGINT)
+            try:
+                proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+
+    def logs(self) -> str:
+        return "\n".join(f"--- {log.name}\n{log.read_text()[-3000:]}" for _, log in self.procs)
+
+    def trigger(self, service: str = "/recognizer/recognize", wait: float = 15.0, timeout: float = 90.0,
+                call_async: bool = False):
+        from std_srvs.srv import Trigger
+
+        client = self.node.create_client(Trigger, service)
+        assert client.wait_for_service(timeout_sec=wait), f"{service} never appeared\n{self.logs()}"
+        future = client.call_async(Trigger.Request())
+        if call_async:
+            return future
+        return self.wait_future(future, timeout)
+
+    def wait_future(self, future, timeout: float = 90.0):
+        import rclpy
+
+        executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        executor.add_node(self.node)
+        deadline = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        executor.remove_node(self.node)
+        assert future.done(), f"no answer within {timeout} s\n{self.logs()}"
+        response = future.result()
+        return response.success, json.loads(response.message)
+
+    def close(self) -> None:
+        import rclpy
+
+        for proc, _ in self.procs:
+            self.stop(proc)
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)

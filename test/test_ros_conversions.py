@@ -1,0 +1,60 @@
+"""Message conversions at the ROS edge (no DDS needed)."""
+
+import numpy as np
+import pytest
+
+from fd_active_recog.camera import CameraIntrinsics
+from fd_active_recog.errors import ImageError
+from fd_active_recog.geometry import make_transform, random_rotation
+from fd_active_recog.ros.conversions import (
+    array_to_image,
+    camera_info_to_intrinsics,
+    image_to_array,
+    intrinsics_to_camera_info,
+    matrix_to_pose,
+    pose_to_matrix,
+)
+
+
+@pytest.mark.parametrize("encoding", ["rgb8", "bgr8", "rgba8", "bgra8"])
+def test_colour_images_round_trip_in_rgb(encoding):
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 255, (48, 64, 3), dtype=np.uint8)
+    px = np.dstack([rgb, np.full((48, 64), 255, np.uint8)]) if encoding.endswith("a8") else rgb
+    msg = array_to_image(px, encoding)
+    np.testing.assert_array_equal(image_to_array(msg)[:, :, :3], rgb)
+
+
+def test_mono_and_padded_rows():
+    grey = np.arange(48 * 64, dtype=np.uint16).reshape(48, 64) % 256
+    msg = array_to_image(grey.astype(np.uint8), "mono8")
+    padded = bytes(msg.data)
+    rows = [padded[i * 64 : (i + 1) * 64] + b"\0" * 16 for i in range(48)]
+    msg.data = b"".join(rows)
+    msg.step = 80
+    np.testing.assert_array_equal(image_to_array(msg), grey)
+
+
+def test_bad_images():
+    msg = array_to_image(np.zeros((10, 10, 3), np.uint8), "rgb8")
+    msg.encoding = "yuv422"
+    with pytest.raises(ImageError, match="unsupported image encoding"):
+        image_to_array(msg)
+    msg = array_to_image(np.zeros((10, 10, 3), np.uint8), "rgb8")
+    msg.width = msg.height = 0
+    with pytest.raises(ImageError, match="empty"):
+        image_to_array(msg)
+    msg = array_to_image(np.zeros((10, 10, 3), np.uint8), "rgb8")
+    msg.data = bytes(50)
+    with pytest.raises(ImageError, match="too short"):
+        image_to_array(msg)
+
+
+def test_pose_round_trip():
+    T = make_transform(random_rotation(np.random.default_rng(1)), [0.1, -0.2, 0.3])
+    np.testing.assert_allclose(pose_to_matrix(matrix_to_pose(T)), T, atol=1e-12)
+
+
+def test_camera_info_round_trip():
+    cam = CameraIntrinsics(640, 480, 500.0, 501.0, 320.5, 240.5, "plumb_bob", (0.1, 0.0, 0.0, 0.0, 0.0))
+    assert camera_info_to_intrinsics(intrinsics_to_camera_info(cam)) == cam

@@ -1,0 +1,152 @@
+"""End-to-end over real DDS: the recognizer node and the virtual camera node as separate processes."""
+
+import array
+import time
+
+import numpy as np
+import pytest
+from ros_harness import RosSession
+
+from fd_active_recog.database import BuildSettings, build_database
+from fd_active_recog.models import load_objects_config
+from fd_active_recog.viewsphere import view_sphere_for_count
+
+OBJECTS = """
+objects:
+  - {name: bunny, mesh: "pybullet_data://bunny.obj", size: 0.18}
+  - {name: duck, mesh: "pybullet_data://duck.obj", size: 0.16, up_axis: y}
+  - {name: cube, primitive: {type: cube, size: 0.10}}
+  - {name: cone, primitive: {type: cone, radius: 0.05, height: 0.14}}
+"""
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory):
+    d = tmp_path_factory.mktemp("ros")
+    (d / "objects.yaml").write_text(OBJECTS)
+    models, _ = load_objects_config(d / "objects.yaml")
+    db = build_database(models, view_sphere_for_count(320), BuildSettings(chi=0.5, clusters=20), progress=False)
+    db.save(d / "db.npz")
+    return d
+
+
+@pytest.fixture()
+def ros(tmp_path):
+    session = RosSession(tmp_path)
+    yield session
+    session.close()
+
+
+def camera(ros, world, obj, *extra):
+    return ros.start("fd-virtual-camera", "-p", f"config:={world / 'objects.yaml'}", "-p", f"object:={obj}",
+                     "-p", "seed:=4", *extra)
+
+
+def recognizer(ros, world, *extra):
+    return ros.start("fd-recognizer", "-p", f"database:={world / 'db.npz'}", *extra)
+
+
+@pytest.mark.parametrize("obj,planner", [("bunny", "nbv"), ("duck", "random"), ("cube", "fixed")])
+def test_full_episode(ros, world, obj, planner):
+    camera(ros, world, obj)
+    recognizer(ros, world, "-p", f"planner:={planner}")
+    ok, doc = ros.trigger()
+    assert doc["object"] == obj, ros.logs()
+    assert ok == doc["success"]
+    T = np.array(doc["object_pose"]["matrix"])
+    assert T.shape == (4, 4) and len(doc["object_pose"]["orientation"]) == 4
+    # the object's centre sits at the world origin in the virtual camera's world
+    from fd_active_recog.models import load_objects_config
+
+    model = next(m for m in load_objects_config(world / "objects.yaml")[0] if m.name == obj)
+    assert np.linalg.norm(T[:3, :3] @ model.centre + T[:3, 3]) < 0.02
+    assert doc["views"] and all("camera_pose" in v for v in doc["views"])
+    assert doc["stop_reason"] and "timings_ms" in doc
+
+
+def test_second_trigger_is_refused_and_no_image_is_reported(ros, world):
+    recognizer(ros, world, "-p", "image_timeout:=3.0")  # no camera running
+    first = ros.trigger(call_async=True)
+    time.sleep(0.5)
+    ok, doc = ros.trigger()
+    assert not ok and "already running" in doc["error"]
+    ok, doc = ros.wait_future(first)
+    assert not ok and "no image with a matching camera pose" in doc["error"]
+    ok, doc = ros.trigger()  # still serving
+    assert not ok and "no image" in doc["error"]
+
+
+def test_missing_database(ros, world, tmp_path):
+    camera(ros, world, "bunny")
+    ros.start("fd-recognizer", "-p", f"database:={tmp_path / 'nope.npz'}")
+    ok, doc = ros.trigger()
+    assert not ok and "database not found" in doc["error"]
+
+
+def publish_frames(ros, encoding: str, pixels: np.ndarray, seconds: float = 4.0):
+    """Publish images of a given encoding with matching poses and camera_info from the test process."""
+    from geometry_msgs.msg import PoseStamped
+    from sensor_msgs.msg import CameraInfo, Image
+
+    from fd_active_recog.camera import intrinsics_for_fov
+    from fd_active_recog.nbv import camera_pose
+    from fd_active_recog.ros.conversions import intrinsics_to_camera_info, pose_stamped
+    from fd_active_recog.ros.qos import SENSOR
+
+    node = ros.node
+    pubs = (node.create_publisher(Image, "camera/image_raw", SENSOR),
+            node.create_publisher(CameraInfo, "camera/camera_info", SENSOR),
+            node.create_publisher(PoseStamped, "camera/pose", SENSOR))
+    cam = intrinsics_for_fov(pixels.shape[1], pixels.shape[0], 60)
+    T = camera_pose(np.zeros(3), np.array([0, 0, 1.0]), 0.45)
+
+    def tick():
+        stamp = node.get_clock().now().to_msg()
+        img = Image(height=pixels.shape[0], width=pixels.shape[1], encoding=encoding,
+                    step=pixels.shape[1] * (pixels.shape[2] if pixels.ndim == 3 else 1))
+        img.header.stamp = stamp
+        img.data = array.array("B", pixels.tobytes())
+        pubs[1].publish(intrinsics_to_camera_info(cam, "cam", stamp))
+        pubs[2].publish(pose_stamped(T, "world", stamp))
+        pubs[0].publish(img)
+
+    return node.create_timer(0.1, tick)
+
+
+def test_wrong_encoding_is_a_clear_failure(ros, world):
+    publish_frames(ros, "yuv422", np.zeros((480, 640, 2), np.uint8))
+    recognizer(ros, world)
+    ok, doc = ros.trigger()
+    assert not ok and "unsupported image encoding 'yuv422'" in doc["error"]
+
+
+def test_image_without_an_object(ros, world):
+    publish_frames(ros, "rgb8", np.full((480, 640, 3), 70, np.uint8))
+    recognizer(ros, world)
+    ok, doc = ros.trigger()
+    assert not ok and doc["stop_reason"] == "no_object" and doc["object"] is None
+
+
+def test_remapped_topics_and_parameter_file(ros, world, tmp_path):
+    params = tmp_path / "rec.yaml"
+    params.write_text(f"recognizer:\n  ros__parameters:\n    database: {world / 'db.npz'}\n    planner: nbv\n")
+    remaps = ["-r", "camera/image_raw:=/cam0/image", "-r", "camera/pose:=/cam0/pose",
+              "-r", "camera/camera_info:=/cam0/info", "-r", "next_view:=/arm/goal"]
+    camera(ros, world, "cone", *remaps)
+    ros.start("fd-recognizer", "--params-file", str(params), *remaps)
+    ok, doc = ros.trigger()
+    assert doc["object"] == "cone", ros.logs()
+
+
+def test_dead_camera_then_restarted(ros, world):
+    cam = camera(ros, world, "bunny")
+    recognizer(ros, world, "-p", "image_timeout:=2.0")
+    ok, doc = ros.trigger()
+    assert doc["object"] == "bunny"
+    ros.stop(cam)
+    time.sleep(0.5)
+    ok, doc = ros.trigger()
+    assert not ok and "no image" in doc["error"]
+    camera(ros, world, "bunny")
+    ok, doc = ros.trigger()
+    assert doc["object"] == "bunny", ros.logs()
