@@ -150,3 +150,33 @@ def test_dead_camera_then_restarted(ros, world):
     camera(ros, world, "bunny")
     ok, doc = ros.trigger()
     assert doc["object"] == "bunny", ros.logs()
+
+
+def test_outputs_are_published(ros, world):
+    from geometry_msgs.msg import PoseStamped
+    from sensor_msgs.msg import Image
+    from std_msgs.msg import String
+    from visualization_msgs.msg import MarkerArray
+
+    from fd_active_recog.ros.qos import COMMAND, SENSOR
+
+    got = {"debug": [], "pose": [], "steps": [], "markers": []}
+    ros.node.create_subscription(Image, "/recognizer/debug_image", lambda m: got["debug"].append(m), SENSOR)
+    ros.node.create_subscription(PoseStamped, "/recognizer/object_pose", lambda m: got["pose"].append(m), COMMAND)
+    ros.node.create_subscription(String, "/recognizer/steps", lambda m: got["steps"].append(m), COMMAND)
+    ros.node.create_subscription(MarkerArray, "/recognizer/hypotheses", lambda m: got["markers"].append(m), COMMAND)
+    camera(ros, world, "duck")
+    recognizer(ros, world)
+    time.sleep(1.0)  # let the subscriptions be discovered before the episode
+    ok, doc = ros.trigger()
+    deadline = time.monotonic() + 3
+    import rclpy
+
+    executor = rclpy.executors.SingleThreadedExecutor(context=ros.context)
+    executor.add_node(ros.node)
+    while time.monotonic() < deadline and not (got["pose"] and got["debug"]):
+        executor.spin_once(timeout_sec=0.1)
+    executor.remove_node(ros.node)
+    assert got["steps"] and got["markers"] and got["pose"] and got["debug"], {k: len(v) for k, v in got.items()}
+    assert got["pose"][-1].header.frame_id == "world"
+    assert got["debug"][-1].encoding == "rgb8" and got["debug"][-1].width == 640

@@ -229,14 +229,26 @@ class RecognizerNode(Node):
 
 
 def debug_overlay(image: np.ndarray, engine: Engine, img_msg: Image) -> Image:
-    """The camera image with the extracted contour (green)."""
+    """The camera image with the extracted contour (green) and the best hypothesis' silhouette
+    re-projected from its pose (red, when the meshes are at hand)."""
     import cv2
 
+    from ..geometry import invert_transform, make_transform
+    from ..render import render_model_silhouette
+
     canvas = np.ascontiguousarray(image if image.ndim == 3 else np.dstack([image] * 3))
-    if engine.seen:
-        mask = engine.seen[-1].mask
+    if not engine.seen:
+        return array_to_image(canvas, "rgb8", img_msg.header.frame_id, img_msg.header.stamp)
+    view = engine.seen[-1]
+    masks = [(view.mask, (0, 255, 0))]
+    if engine.models is not None and engine.tracker.hypotheses:
+        best = engine.tracker.hypotheses[0]
+        m = engine.models[best.object_index]
+        T_cam = invert_transform(view.T_world_cam) @ make_transform(best.R_world_obj, best.centre_world)
+        masks.append((render_model_silhouette(m.vertices, m.faces, T_cam, view.camera), (255, 0, 0)))
+    for mask, colour in masks:
         contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-        cv2.drawContours(canvas, contours, -1, (0, 255, 0), 2)
+        cv2.drawContours(canvas, contours, -1, colour, 2)
     return array_to_image(canvas, "rgb8", img_msg.header.frame_id, img_msg.header.stamp)
 
 
