@@ -14,6 +14,7 @@ EXECUTABLES = {
     "recognizer": "fd_active_recog.ros.recognizer_node:main",
     "fd-virtual-camera": "fd_active_recog.ros.virtual_camera_node:main",
     "virtual_camera": "fd_active_recog.ros.virtual_camera_node:main",
+    "bag_recorder": "fd_active_recog.ros.bag_nodes:recorder_main",
 }
 
 setup(

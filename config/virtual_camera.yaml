@@ -17,3 +17,4 @@ virtual_camera:
     elevation_max_deg: 85.0
     frame_id: camera_optical
     world_frame: world
+    reliable: false           # reliable camera streams (lossless recording); best effort by default

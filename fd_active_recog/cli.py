@@ -280,6 +280,43 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bag(args: argparse.Namespace) -> int:
+    """Bag sub-commands: info, record, play, recognize."""
+    from .bags import bag_info, recognize_bag
+
+    if args.bag_command == "info":
+        print(json.dumps(bag_info(args.bag)))
+        return 0
+    if args.bag_command == "recognize":
+        from .database import models_from_manifest
+        from .engine import Engine
+
+        db = load_database(args.db)
+        try:
+            models = models_from_manifest(db.manifest)
+        except FdError:
+            models = None
+        engine = Engine(db, load_active_params(args.params), args.planner, 0, models)
+        print(json.dumps(recognize_bag(args.bag, engine, args.image_topic, args.pose_topic, args.info_topic)))
+        return 0
+    from .ros.bag_nodes import parse_topics, play, record
+
+    if args.bag_command == "record":
+        out = args.out or time.strftime("fd_bag_%Y%m%d_%H%M%S")
+        counts = record(out, parse_topics(args.topics), args.storage, args.segment_seconds, args.duration,
+                        args.reliable)
+        print(json.dumps({"bag": out, "messages": counts}))
+        return 0
+    remap = {}
+    for r in args.remap or []:
+        old, sep, new = r.partition(":=")
+        if not sep:
+            raise ConfigError(f"--remap takes OLD:=NEW, got {r!r}")
+        remap[old] = new
+    print(json.dumps(play(args.bag, args.rate, args.start_offset, args.loop, args.topics, remap)))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Argument parser of every sub-command."""
     parser = argparse.ArgumentParser(
@@ -338,6 +375,36 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--objects", nargs="+", help="only these objects of the database")
     m.add_argument("--noise", type=float, default=3.0, help="sensor noise sigma, grey levels")
     m.set_defaults(func=cmd_simulate)
+
+    bag = sub.add_parser("bag", help="record, play, inspect and recognise rosbag2 bags (MCAP or sqlite3)")
+    bag_sub = bag.add_subparsers(dest="bag_command", required=True)
+    bi = bag_sub.add_parser("info", help="topics, types, counts and duration of a bag")
+    bi.add_argument("bag")
+    br = bag_sub.add_parser("record", help="record camera topics and recognizer outputs as raw CDR")
+    br.add_argument("--out", help="bag folder to create (default: fd_bag_<time>)")
+    br.add_argument("--storage", choices=["mcap", "sqlite3"], default="mcap")
+    br.add_argument("--topics", nargs="+", help="TOPIC or TOPIC:pkg/msg/Type (default: camera topics and outputs)")
+    br.add_argument("--segment-seconds", type=float, default=1.0,
+                    help="close a storage file this often, so a crash loses at most this much")
+    br.add_argument("--duration", type=float, help="stop after this many seconds (default: until Ctrl-C)")
+    br.add_argument("--reliable", action="store_true",
+                    help="reliable QoS on every topic (no drops; matches reliable publishers only)")
+    bp = bag_sub.add_parser("play", help="publish a bag with its original timing")
+    bp.add_argument("bag")
+    bp.add_argument("--rate", type=float, default=1.0)
+    bp.add_argument("--start-offset", type=float, default=0.0, help="seconds into the bag to start at")
+    bp.add_argument("--loop", action="store_true")
+    bp.add_argument("--topics", nargs="+", help="only these topics")
+    bp.add_argument("--remap", nargs="+", help="OLD:=NEW topic names")
+    bn = bag_sub.add_parser("recognize", help="recognise from a bag's (image, pose) pairs offline, no DDS")
+    bn.add_argument("bag")
+    bn.add_argument("--db", required=True)
+    bn.add_argument("--params", help="active-recognition parameter YAML")
+    bn.add_argument("--planner", choices=["nbv", "random", "fixed"], default="nbv")
+    bn.add_argument("--image-topic", default="camera/image_raw")
+    bn.add_argument("--pose-topic", default="camera/pose")
+    bn.add_argument("--info-topic", default="camera/camera_info")
+    bag.set_defaults(func=cmd_bag)
 
     d = sub.add_parser("demo", help="build or reuse the default database and run active-recognition episodes")
     d.add_argument("--config", help="objects YAML (default: the bundled config/objects.yaml)")

@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from .camera import CameraIntrinsics
 from .database import Database
@@ -274,3 +275,24 @@ class Engine:
             refined,
         )
         return self._result
+
+
+def result_document(result: Result, views: list[dict], seconds: float, stop_reason: str | None = None) -> dict:
+    """The JSON answer of `~/recognize` and `bag recognize` (schema in the README)."""
+    pose = None
+    if result.T_world_obj is not None:
+        T = result.T_world_obj
+        pose = {"matrix": T.tolist(), "position": T[:3, 3].tolist(),
+                "orientation": Rotation.from_matrix(T[:3, :3]).as_quat().tolist()}
+    return {
+        "success": result.success,
+        "object": result.object,
+        "score": result.score,
+        "object_pose": pose,
+        "stop_reason": stop_reason or result.stop_reason,
+        "views": views,
+        "candidates_per_step": [s.classes for s in result.steps],
+        "refinement": result.refinement,
+        "timings_ms": {"episode": round(seconds * 1e3, 2),
+                       "steps": [s.timings_ms for s in result.steps]},
+    }

@@ -23,3 +23,7 @@ class ImageError(FdError):
 
 class DatabaseError(FdError):
     """A database file is missing, corrupt, of another format version or inconsistent."""
+
+
+class BagError(FdError):
+    """A bag is missing, not a rosbag2 bag, truncated, or lacks the topics needed."""

@@ -13,17 +13,18 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
-from sensor_msgs.msg import CameraInfo, Image
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..database import load_database, models_from_manifest
-from ..engine import Engine
+from ..engine import Engine, result_document
 from ..errors import FdError
 from .conversions import (
     array_to_image,
     camera_info_to_intrinsics,
+    compressed_to_array,
     image_to_array,
     pose_stamped,
     pose_to_matrix,
@@ -64,6 +65,8 @@ class RecognizerNode(Node):
         self._poses: deque = deque(maxlen=300)
         self._camera_info: CameraInfo | None = None
         self.create_subscription(Image, "camera/image_raw", self._on_image, SENSOR, callback_group=sensors)
+        self.create_subscription(CompressedImage, "camera/image_raw/compressed", self._on_image, SENSOR,
+                                 callback_group=sensors)
         self.create_subscription(CameraInfo, "camera/camera_info", self._on_info, SENSOR, callback_group=sensors)
         self.create_subscription(PoseStamped, "camera/pose", self._on_pose, SENSOR, callback_group=sensors)
         self.next_view_pub = self.create_publisher(PoseStamped, "next_view", COMMAND)
@@ -79,8 +82,10 @@ class RecognizerNode(Node):
 
     # -- sensor side ----------------------------------------------------------------------
     def _on_image(self, msg: Image) -> None:
+        # Freshness is judged by arrival time, pairing by header stamp: replayed bags keep their
+        # original stamps.
         with self._lock:
-            self._images.append((stamp_ns(msg.header.stamp), msg))
+            self._images.append((stamp_ns(msg.header.stamp), self.get_clock().now().nanoseconds, msg))
             self._new_frame.notify_all()
 
     def _on_pose(self, msg: PoseStamped) -> None:
@@ -93,12 +98,13 @@ class RecognizerNode(Node):
             self._camera_info = msg
 
     def _pairs_after(self, after_ns: int) -> list[tuple[int, Image, np.ndarray]]:
-        """(stamp, image, T_world_cam) of images newer than `after_ns` with a pose of the same stamp."""
+        """(stamp, image, T_world_cam) of images that arrived after `after_ns` with a pose of the
+        same stamp."""
         tol = int(self.get_parameter("pair_tolerance").value * 1e9)
         poses = list(self._poses)
         out = []
-        for stamp, img in self._images:
-            if stamp <= after_ns:
+        for stamp, arrived, img in self._images:
+            if arrived <= after_ns:
                 continue
             match = [p for s, p in poses if abs(s - stamp) <= tol]
             if match:
@@ -188,10 +194,10 @@ class RecognizerNode(Node):
             if info is None:
                 raise EpisodeError("no camera_info received on camera/camera_info")
             camera = camera_info_to_intrinsics(info)
-            image = image_to_array(img_msg)
+            image = compressed_to_array(img_msg) if isinstance(img_msg, CompressedImage) else image_to_array(img_msg)
             step = engine.observe(image, camera, T)
             views.append({"stamp_ns": stamp, "camera_pose": {"matrix": T.tolist()}})
-            self._publish_step(step, image, img_msg)
+            self._publish_step(step, image, img_msg, stamp)
             nxt = engine.next_view()
             if nxt is None:
                 break
@@ -208,8 +214,9 @@ class RecognizerNode(Node):
         self.get_logger().info(f"episode done: {doc['object']} ({doc['stop_reason']}, {len(views)} views)")
         return doc
 
-    def _publish_step(self, step, image: np.ndarray, img_msg: Image) -> None:
-        self.steps_pub.publish(String(data=json.dumps(step.to_json())))
+    def _publish_step(self, step, image: np.ndarray, img_msg: Image, stamp: int) -> None:
+        # The image stamp lets offline replay of a bag pick exactly the views this episode used.
+        self.steps_pub.publish(String(data=json.dumps({**step.to_json(), "stamp_ns": stamp})))
         engine = self._engine
         markers = MarkerArray()
         for i, h in enumerate(engine.tracker.hypotheses[:10]):
@@ -250,29 +257,6 @@ def debug_overlay(image: np.ndarray, engine: Engine, img_msg: Image) -> Image:
         contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         cv2.drawContours(canvas, contours, -1, colour, 2)
     return array_to_image(canvas, "rgb8", img_msg.header.frame_id, img_msg.header.stamp)
-
-
-def result_document(result, views: list[dict], seconds: float) -> dict:
-    """The JSON answer of `~/recognize` (schema in the README)."""
-    from scipy.spatial.transform import Rotation
-
-    pose = None
-    if result.T_world_obj is not None:
-        T = result.T_world_obj
-        pose = {"matrix": T.tolist(), "position": T[:3, 3].tolist(),
-                "orientation": Rotation.from_matrix(T[:3, :3]).as_quat().tolist()}
-    return {
-        "success": result.success,
-        "object": result.object,
-        "score": result.score,
-        "object_pose": pose,
-        "stop_reason": result.stop_reason,
-        "views": views,
-        "candidates_per_step": [s.classes for s in result.steps],
-        "refinement": result.refinement,
-        "timings_ms": {"episode": round(seconds * 1e3, 2),
-                       "steps": [s.timings_ms for s in result.steps]},
-    }
 
 
 def main(args: list[str] | None = None) -> int:

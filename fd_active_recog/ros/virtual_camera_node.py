@@ -51,6 +51,7 @@ class VirtualCameraNode(Node):
         self.declare_parameter("elevation_max_deg", 85.0)
         self.declare_parameter("frame_id", "camera_optical")
         self.declare_parameter("world_frame", "world")
+        self.declare_parameter("reliable", False)  # reliable camera streams (e.g. for lossless recording)
 
         rng = np.random.default_rng(int(self.get_parameter("seed").value))
         models, _ = load_objects_config(str(self.get_parameter("config").value or default_config_path()))
@@ -82,9 +83,10 @@ class VirtualCameraNode(Node):
         self._lock = threading.Lock()
         self._requested = camera_pose(np.zeros(3), start / np.linalg.norm(start), reach.distance)
         group = MutuallyExclusiveCallbackGroup()
-        self.image_pub = self.create_publisher(Image, "camera/image_raw", SENSOR)
-        self.info_pub = self.create_publisher(CameraInfo, "camera/camera_info", SENSOR)
-        self.pose_pub = self.create_publisher(PoseStamped, "camera/pose", SENSOR)
+        qos = COMMAND if bool(self.get_parameter("reliable").value) else SENSOR
+        self.image_pub = self.create_publisher(Image, "camera/image_raw", qos)
+        self.info_pub = self.create_publisher(CameraInfo, "camera/camera_info", qos)
+        self.pose_pub = self.create_publisher(PoseStamped, "camera/pose", qos)
         self.create_subscription(PoseStamped, "next_view", self._on_next_view, COMMAND, callback_group=group)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._render_loop, name="render", daemon=True)

@@ -1,0 +1,158 @@
+"""Bag recorder node (raw CDR straight to disk) and bag player (original timing)."""
+
+from __future__ import annotations
+
+import importlib
+import threading
+import time
+from pathlib import Path
+
+import rclpy
+from rclpy.node import Node
+
+from ..bags import DEFAULT_TOPICS, SegmentedBagWriter, _reader
+from ..errors import BagError
+from .qos import COMMAND, SENSOR
+
+
+def message_class(msgtype: str):
+    """The rclpy message class of 'pkg/msg/Name'."""
+    try:
+        pkg, kind, name = msgtype.split("/")
+        return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+    except (ValueError, ImportError, AttributeError):
+        raise BagError(f"message type {msgtype!r} is not available in this installation") from None
+
+
+def qos_for(topic: str, reliable: bool = False):
+    """Best effort for camera streams (accepts any publisher), reliable for the rest; `reliable`
+    makes every topic reliable (no drops, but only reliable publishers match)."""
+    if reliable:
+        return COMMAND
+    return SENSOR if topic.lstrip("/").startswith("camera/") else COMMAND
+
+
+def parse_topics(specs: list[str] | None) -> dict[str, str]:
+    """'topic' (a default topic) or 'topic:pkg/msg/Type' -> {topic: type}."""
+    if not specs:
+        return dict(DEFAULT_TOPICS)
+    out = {}
+    for spec in specs:
+        topic, _, msgtype = spec.partition(":")
+        msgtype = msgtype or DEFAULT_TOPICS.get(topic.lstrip("/"))
+        if not msgtype:
+            raise BagError(f"give the type of {topic!r} as {topic}:pkg/msg/Type")
+        out[topic] = msgtype
+    return out
+
+
+class BagRecorderNode(Node):
+    """Subscribes to topics as serialised messages and writes them unchanged."""
+
+    def __init__(self, out: str, topics: dict[str, str], storage: str = "mcap", segment_seconds: float = 1.0,
+                 reliable: bool = False, **kwargs) -> None:
+        super().__init__("bag_recorder", **kwargs)
+        self.writer = SegmentedBagWriter(out, storage, segment_seconds)
+        self._lock = threading.Lock()
+        self.counts = dict.fromkeys(topics, 0)
+        for topic, msgtype in topics.items():
+            cls = message_class(msgtype)
+            self.writer.add_topic(topic.lstrip("/"), msgtype)
+            self.create_subscription(cls, topic, self._callback(topic), qos_for(topic, reliable), raw=True)
+        self.get_logger().info(f"recording {len(topics)} topics to {out}")
+
+    def _callback(self, topic: str):
+        name = topic.lstrip("/")
+
+        def write(data: bytes) -> None:
+            with self._lock:
+                self.writer.write(name, self.get_clock().now().nanoseconds, data)
+                self.counts[topic] += 1
+
+        return write
+
+    def close(self) -> None:
+        """Finish the bag (the last segment and metadata.yaml)."""
+        with self._lock:
+            self.writer.close()
+
+
+def record(out: str, topics: dict[str, str], storage: str, segment_seconds: float, duration: float | None,
+           reliable: bool = False, ros_args: list[str] | None = None) -> dict:
+    """Record until Ctrl-C, SIGTERM or `duration` seconds; returns the counts."""
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    rclpy.init(args=ros_args)
+    node = BagRecorderNode(out, topics, storage, segment_seconds, reliable)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    deadline = None if duration is None else time.monotonic() + duration
+    try:
+        while rclpy.ok() and (deadline is None or time.monotonic() < deadline):
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.close()
+        counts = dict(node.counts)
+        node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return counts
+
+
+def play(path: str, rate: float = 1.0, start_offset: float = 0.0, loop: bool = False,
+         topics: list[str] | None = None, remap: dict[str, str] | None = None,
+         ros_args: list[str] | None = None) -> dict:
+    """Publish a bag's messages with their original timing (scaled by `rate`)."""
+    if not rate > 0:
+        raise BagError(f"--rate must be positive, got {rate}")
+    remap = remap or {}
+    reader = _reader(Path(path))
+    conns = [c for c in reader.connections if not topics or c.topic.lstrip("/") in {t.lstrip("/") for t in topics}]
+    if not conns:
+        reader.close()
+        raise BagError(f"none of the topics {topics} is in {path}")
+    rclpy.init(args=ros_args)
+    node = rclpy.create_node("bag_player")
+    pubs = {}
+    for c in conns:
+        name = remap.get(c.topic, remap.get(c.topic.lstrip("/"), c.topic))
+        # Reliable publishers match reliable and best-effort subscribers alike, and deliver whole
+        # large images where best effort on both sides loses fragments.
+        pubs[c.id] = node.create_publisher(message_class(c.msgtype), name, qos_for(c.topic, reliable=True))
+    time.sleep(1.0)  # let subscribers discover the publishers before the first message
+    published, lateness = 0, []
+    start = reader.start_time + int(start_offset * 1e9)
+    try:
+        while True:
+            t0 = time.monotonic()
+            for conn, stamp, data in reader.messages(connections=conns, start=start):
+                due = t0 + (stamp - start) / 1e9 / rate
+                wait = due - time.monotonic()
+                if wait > 0:
+                    time.sleep(wait)
+                lateness.append(time.monotonic() - due)
+                pubs[conn.id].publish(data)
+                published += 1
+                if not rclpy.ok():
+                    break
+            if not loop or not rclpy.ok():
+                break
+    except KeyboardInterrupt:
+        pass
+    finally:
+        reader.close()
+        node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    lateness_ms = sorted(1e3 * x for x in lateness) or [0.0]
+    return {"published": published, "timing_error_ms_median": lateness_ms[len(lateness_ms) // 2],
+            "timing_error_ms_p95": lateness_ms[int(0.95 * (len(lateness_ms) - 1))]}
+
+
+def recorder_main(args: list[str] | None = None) -> int:
+    """`ros2 run fd_active_recog bag_recorder`: same as `fd-active-recog bag record`."""
+    from ..cli import main as cli_main
+
+    return cli_main(["bag", "record", *(args or [])])

@@ -1,0 +1,220 @@
+"""Bags: segmented crash-tolerant writing, info, offline recognition, replay, and bad bags."""
+
+import json
+import os
+import signal
+import subprocess
+import time
+
+import cv2
+import numpy as np
+import pytest
+from ros_harness import BIN, RosSession
+from test_ros_nodes import (  # noqa: F401  (the shared `world` fixture too)
+    OBJECTS,
+    camera,
+    recognizer,
+    world,  # noqa: F401
+)
+
+from fd_active_recog.bags import SegmentedBagWriter, bag_info, read_frames, recognize_bag, typestore
+from fd_active_recog.camera import intrinsics_for_fov
+from fd_active_recog.cli import main
+from fd_active_recog.database import load_database, models_from_manifest
+from fd_active_recog.engine import Engine
+from fd_active_recog.errors import BagError
+from fd_active_recog.geometry import rotation_angle_deg
+from fd_active_recog.nbv import camera_pose
+
+
+def serialise(msgtype, **fields):
+    store = typestore()
+    return store.serialize_cdr(store.types[msgtype](**fields), msgtype)
+
+
+def header(ns):
+    store = typestore()
+    Time = store.types["builtin_interfaces/msg/Time"]
+    Header = store.types["std_msgs/msg/Header"]
+    return Header(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9), frame_id="cam")
+
+
+def pose_msg(ns, T):
+    from scipy.spatial.transform import Rotation
+
+    store = typestore()
+    P = store.types["geometry_msgs/msg/Pose"]
+    Pt = store.types["geometry_msgs/msg/Point"]
+    Q = store.types["geometry_msgs/msg/Quaternion"]
+    x, y, z, w = Rotation.from_matrix(T[:3, :3]).as_quat()
+    return serialise("geometry_msgs/msg/PoseStamped", header=header(ns),
+                     pose=P(position=Pt(x=T[0, 3], y=T[1, 3], z=T[2, 3]), orientation=Q(x=x, y=y, z=z, w=w)))
+
+
+def info_msg(ns, cam):
+    store = typestore()
+    roi = store.types["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
+    return serialise("sensor_msgs/msg/CameraInfo", header=header(ns), height=cam.height, width=cam.width,
+                     distortion_model="plumb_bob", d=np.zeros(5), k=cam.K.ravel(), r=np.eye(3).ravel(),
+                     p=np.hstack([cam.K, np.zeros((3, 1))]).ravel(), binning_x=0, binning_y=0, roi=roi)
+
+
+def synthetic_bag(path, storage="mcap", compressed=False, segment_seconds=60.0, frames=6, model=None):
+    """A bag of rendered frames of a known object from two still camera positions."""
+    from fd_active_recog.episodes import Truth, VirtualCamera
+    from fd_active_recog.nbv import Reachability
+
+    cam = intrinsics_for_fov(640, 480, 60)
+    w = SegmentedBagWriter(path, storage, segment_seconds)
+    image_topic = "camera/image_raw/compressed" if compressed else "camera/image_raw"
+    w.add_topic(image_topic, "sensor_msgs/msg/CompressedImage" if compressed else "sensor_msgs/msg/Image")
+    w.add_topic("camera/pose", "geometry_msgs/msg/PoseStamped")
+    w.add_topic("camera/camera_info", "sensor_msgs/msg/CameraInfo")
+    vcam = VirtualCamera(Truth(model, np.eye(4)), cam, Reachability(), np.random.default_rng(0))
+    t = 1_700_000_000_000_000_000
+    for k in range(frames):
+        d = np.array([0.5, 0.3, 0.8]) if k < frames // 2 else np.array([-0.4, 0.5, 0.75])
+        image, T = vcam.capture(camera_pose(np.zeros(3), d / np.linalg.norm(d), 0.45))
+        ns = t + k * 100_000_000
+        w.write("camera/camera_info", ns, info_msg(ns, cam))
+        w.write("camera/pose", ns, pose_msg(ns, T))
+        if compressed:
+            ok, jpg = cv2.imencode(".png", cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+            w.write(image_topic, ns, serialise("sensor_msgs/msg/CompressedImage", header=header(ns), format="png",
+                                               data=np.frombuffer(jpg.tobytes(), np.uint8)))
+        else:
+            w.write(image_topic, ns, serialise("sensor_msgs/msg/Image", header=header(ns), height=480, width=640,
+                                               encoding="rgb8", is_bigendian=0, step=640 * 3,
+                                               data=np.frombuffer(image.tobytes(), np.uint8)))
+    w.close()
+    return cam
+
+
+@pytest.fixture(scope="module")
+def bunny_db(world):  # noqa: F811
+    db = load_database(world / "db.npz")
+    return db, models_from_manifest(db.manifest)
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+@pytest.mark.parametrize("compressed", [False, True])
+def test_offline_recognition_of_a_bag(tmp_path, bunny_db, storage, compressed):
+    db, models = bunny_db
+    bunny = next(m for m in models if m.name == "bunny")
+    synthetic_bag(tmp_path / "b", storage, compressed, segment_seconds=0.0, model=bunny)
+    info = bag_info(tmp_path / "b")
+    assert info["storage"] == storage and len(info["files"]) >= 2  # one file per segment
+    assert sum(t["count"] for t in info["topics"].values()) == 18
+    frames, used = read_frames(tmp_path / "b")
+    assert len(frames) == 6 and used == []
+    doc = recognize_bag(tmp_path / "b", Engine(db, models=models))
+    assert doc["object"] == "bunny"
+    T = np.array(doc["object_pose"]["matrix"])
+    assert rotation_angle_deg(T[:3, :3], np.eye(3)) < 10  # the truth is the identity pose
+    assert len(doc["views"]) <= 2  # one view per still camera period
+
+
+def test_bad_bags_give_clear_errors(tmp_path, bunny_db, capsys):
+    db, models = bunny_db
+    with pytest.raises(BagError, match="not found"):
+        bag_info(tmp_path / "missing")
+    (tmp_path / "plain").mkdir()
+    with pytest.raises(BagError, match="not a readable rosbag2 bag"):
+        bag_info(tmp_path / "plain")
+    (tmp_path / "file.mcap").write_bytes(b"\x89MCAP0\r\n garbage")
+    with pytest.raises(BagError):
+        bag_info(tmp_path / "file.mcap")
+    # truncated storage file
+    bunny = next(m for m in models if m.name == "bunny")
+    synthetic_bag(tmp_path / "t", "mcap", model=bunny)
+    f = next((tmp_path / "t").glob("*.mcap"))
+    f.write_bytes(f.read_bytes()[: f.stat().st_size // 2])
+    with pytest.raises(BagError):
+        read_frames(tmp_path / "t")
+    # a bag without the camera topics, and one whose image topic is not an image
+    w = SegmentedBagWriter(tmp_path / "s")
+    w.add_topic("chatter", "std_msgs/msg/String")
+    w.write("chatter", 1, serialise("std_msgs/msg/String", data="hello"))
+    w.close()
+    with pytest.raises(BagError, match="has no camera/image_raw"):
+        read_frames(tmp_path / "s")
+    w = SegmentedBagWriter(tmp_path / "u")
+    for topic in ("camera/image_raw", "camera/pose", "camera/camera_info"):
+        w.add_topic(topic, "std_msgs/msg/String")
+    w.write("camera/image_raw", 1, serialise("std_msgs/msg/String", data="x"))
+    w.close()
+    with pytest.raises(BagError, match="not an image"):
+        read_frames(tmp_path / "u")
+    with pytest.raises(BagError, match="unknown message type"):
+        SegmentedBagWriter(tmp_path / "v").add_topic("x", "no_pkg/msg/Nothing")
+    with pytest.raises(BagError, match="already exists"):
+        SegmentedBagWriter(tmp_path / "s")
+    for args in (["bag", "info", str(tmp_path / "missing")],
+                 ["bag", "recognize", str(tmp_path / "s"), "--db", str(tmp_path / "none.npz")],
+                 ["bag", "recognize", str(tmp_path / "plain"), "--db", str(tmp_path / "none.npz")]):
+        capsys.readouterr()
+        assert main(args) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("fd-active-recog: error:") and "Traceback" not in err
+
+
+@pytest.fixture()
+def ros(tmp_path):
+    session = RosSession(tmp_path)
+    yield session
+    session.close()
+
+
+def start_recorder(ros, out, *extra):
+    log = ros.tmp / "recorder.log"
+    proc = subprocess.Popen([str(BIN / "fd-active-recog"), "bag", "record", "--out", str(out), "--reliable",
+                             "--segment-seconds", "0.5", *extra], env=ros.env, stdout=log.open("w"),
+                            stderr=subprocess.STDOUT, start_new_session=True)
+    ros.procs.append((proc, log))
+    return proc
+
+
+def test_a_killed_recorder_leaves_a_readable_bag(ros, world):  # noqa: F811
+    camera(ros, world, "bunny", "-p", "reliable:=true")
+    rec = start_recorder(ros, ros.tmp / "k")
+    time.sleep(4.0)
+    os.killpg(rec.pid, signal.SIGKILL)
+    rec.wait()
+    info = bag_info(ros.tmp / "k")
+    assert info["topics"]["camera/image_raw"]["count"] > 5, ros.logs()
+    frames, _ = read_frames(ros.tmp / "k")
+    assert len(frames) > 5
+
+
+def test_record_an_episode_then_recognise_offline_and_replay_live(ros, world):  # noqa: F811
+    camera(ros, world, "duck", "-p", "reliable:=true")
+    recognizer(ros, world)
+    rec = start_recorder(ros, ros.tmp / "ep")
+    time.sleep(2.0)
+    live_ok, live = ros.trigger()
+    assert live["object"] == "duck", ros.logs()
+    time.sleep(1.0)
+    os.killpg(rec.pid, signal.SIGINT)  # a clean stop
+    rec.wait(timeout=10)
+    info = bag_info(ros.tmp / "ep")
+    assert info["topics"]["recognizer/steps"]["count"] == len(live["views"])
+    assert info["topics"]["next_view"]["count"] == len(live["views"]) - 1
+    # (a) offline, no DDS: the same views give the same object and (nearly) the same pose
+    capsys_out = subprocess.run([str(BIN / "fd-active-recog"), "bag", "recognize", str(ros.tmp / "ep"), "--db",
+                                 str(world / "db.npz")], env=ros.env, capture_output=True, text=True, check=True)
+    offline = json.loads(capsys_out.stdout.strip().splitlines()[-1])
+    assert offline["object"] == live["object"]
+    T_live, T_off = np.array(live["object_pose"]["matrix"]), np.array(offline["object_pose"]["matrix"])
+    assert np.linalg.norm(T_live[:3, 3] - T_off[:3, 3]) < 0.01
+    assert rotation_angle_deg(T_live[:3, :3], T_off[:3, :3]) < 5
+    # (b) live replay into a fresh recognizer (the camera is gone): same object again
+    for proc, _ in list(ros.procs):
+        ros.stop(proc)
+    recognizer(ros, world)
+    player = subprocess.Popen([str(BIN / "fd-active-recog"), "bag", "play", str(ros.tmp / "ep"), "--topics",
+                               "camera/image_raw", "camera/pose", "camera/camera_info"], env=ros.env,
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    time.sleep(1.5)  # the player waits 1 s for discovery, then replays from the start
+    ok, replayed = ros.trigger()
+    player.wait(timeout=60)
+    assert replayed.get("object") == live["object"], (replayed, ros.logs(), player.stdout.read())
