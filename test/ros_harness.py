@@ -63,6 +63,23 @@ class RosSession:
                 os.killpg(proc.pid, signal.SIGKILL)
                 proc.wait()
 
+    def wait_for_message(self, topic: str, msg_type, timeout: float = 30.0) -> None:
+        """Block until one message arrives on `topic` (a freshly started node is up and publishing)."""
+        import rclpy
+
+        from fd_active_recog.ros.qos import SENSOR
+
+        got = []
+        sub = self.node.create_subscription(msg_type, topic, got.append, SENSOR)
+        executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        executor.add_node(self.node)
+        deadline = time.monotonic() + timeout
+        while not got and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        executor.remove_node(self.node)
+        self.node.destroy_subscription(sub)
+        assert got, f"nothing on {topic} within {timeout} s\n{self.logs()}"
+
     def logs(self) -> str:
         return "\n".join(f"--- {log.name}\n{log.read_text()[-3000:]}" for _, log in self.procs)
 

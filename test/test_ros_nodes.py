@@ -37,9 +37,15 @@ def ros(tmp_path):
     session.close()
 
 
-def camera(ros, world, obj, *extra):
-    return ros.start("fd-virtual-camera", "-p", f"config:={world / 'objects.yaml'}", "-p", f"object:={obj}",
+def camera(ros, world, obj, *extra, wait_topic="/camera/pose"):
+    """Start a virtual camera and wait until it publishes (rendering start-up varies with load)."""
+    from geometry_msgs.msg import PoseStamped
+
+    proc = ros.start("fd-virtual-camera", "-p", f"config:={world / 'objects.yaml'}", "-p", f"object:={obj}",
                      "-p", "seed:=4", *extra)
+    if wait_topic:
+        ros.wait_for_message(wait_topic, PoseStamped)
+    return proc
 
 
 def recognizer(ros, world, *extra):
@@ -132,7 +138,7 @@ def test_remapped_topics_and_parameter_file(ros, world, tmp_path):
     params.write_text(f"recognizer:\n  ros__parameters:\n    database: {world / 'db.npz'}\n    planner: nbv\n")
     remaps = ["-r", "camera/image_raw:=/cam0/image", "-r", "camera/pose:=/cam0/pose",
               "-r", "camera/camera_info:=/cam0/info", "-r", "next_view:=/arm/goal"]
-    camera(ros, world, "cone", *remaps)
+    camera(ros, world, "cone", *remaps, wait_topic="/cam0/pose")
     ros.start("fd-recognizer", "--params-file", str(params), *remaps)
     ok, doc = ros.trigger()
     assert doc["object"] == "cone", ros.logs()
