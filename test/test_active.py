@@ -246,6 +246,12 @@ def test_camera_pose_looks_at_the_centre():
     np.testing.assert_allclose(look_at_rotation(np.array([0, 0, -1.0])), T[:3, :3], atol=1e-12)
 
 
+def bunny_camera(active_models, camera):
+    """A virtual camera around the bunny in the identity pose, every direction reachable."""
+    return VirtualCamera(Truth(model(active_models, "bunny"), np.eye(4)), camera,
+                         Reachability(elevation_min_deg=-90), np.random.default_rng(2))
+
+
 def observe_view(active_db, camera, vcam, direction):
     from fd_active_recog.hypotheses import Observation
     from fd_active_recog.recognizer import SingleViewRecognizer, scene_contour
@@ -257,9 +263,7 @@ def observe_view(active_db, camera, vcam, direction):
 
 
 def test_a_late_hypothesis_is_scored_on_earlier_views_and_poses_fuse(active_db, active_models, camera):
-    bunny = model(active_models, "bunny")
-    vcam = VirtualCamera(Truth(bunny, np.eye(4)), camera, Reachability(elevation_min_deg=-90),
-                         np.random.default_rng(2))
+    vcam = bunny_camera(active_models, camera)
     tr = tracker_with(active_db, [])
     obs1, _ = observe_view(active_db, camera, vcam, np.array([0.6, 0.2, 0.7]))
     tr.add_view(obs1, [])  # as if the first view's candidates had all been pruned wrongly
@@ -282,9 +286,7 @@ def test_a_late_hypothesis_is_scored_on_earlier_views_and_poses_fuse(active_db, 
 
 
 def test_duplicates_are_not_added_twice(active_db, active_models, camera):
-    bunny = model(active_models, "bunny")
-    vcam = VirtualCamera(Truth(bunny, np.eye(4)), camera, Reachability(elevation_min_deg=-90),
-                         np.random.default_rng(2))
+    vcam = bunny_camera(active_models, camera)
     tr = tracker_with(active_db, [])
     obs, cands = observe_view(active_db, camera, vcam, np.array([0.6, 0.2, 0.7]))
     tr.add_view(obs, cands)
@@ -294,9 +296,7 @@ def test_duplicates_are_not_added_twice(active_db, active_models, camera):
 
 
 def test_hypothesis_rotation_agrees_with_the_sphere_alignment(active_db, active_models, camera):
-    bunny = model(active_models, "bunny")
-    vcam = VirtualCamera(Truth(bunny, np.eye(4)), camera, Reachability(elevation_min_deg=-90),
-                         np.random.default_rng(2))
+    vcam = bunny_camera(active_models, camera)
     d = np.array([0.6, 0.2, 0.7]) / np.linalg.norm([0.6, 0.2, 0.7])
     obs, cands = observe_view(active_db, camera, vcam, d)
     tr = tracker_with(active_db, [])
