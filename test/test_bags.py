@@ -218,3 +218,45 @@ def test_record_an_episode_then_recognise_offline_and_replay_live(ros, world):  
     ok, replayed = ros.trigger()
     player.wait(timeout=60)
     assert replayed.get("object") == live["object"], (replayed, ros.logs(), player.stdout.read())
+
+
+def test_play_with_rate_offset_remap_and_loop(ros, bunny_db):
+    import rclpy
+    from geometry_msgs.msg import PoseStamped
+
+    db, models = bunny_db
+    synthetic_bag(ros.tmp / "p", model=next(m for m in models if m.name == "bunny"), frames=6)  # 0.5 s of poses
+    got = []
+    ros.node.create_subscription(PoseStamped, "/remapped/pose", lambda m: got.append(time.monotonic()), 10)
+    executor = rclpy.executors.SingleThreadedExecutor(context=ros.context)
+    executor.add_node(ros.node)
+
+    def play(*extra):
+        got.clear()
+        proc = subprocess.Popen([str(BIN / "fd-active-recog"), "bag", "play", str(ros.tmp / "p"), "--topics",
+                                 "camera/pose", "--remap", "camera/pose:=/remapped/pose", *extra], env=ros.env,
+                                stdout=subprocess.PIPE, text=True)
+        while proc.poll() is None:
+            executor.spin_once(timeout_sec=0.05)
+        for _ in range(10):
+            executor.spin_once(timeout_sec=0.05)
+        return json.loads(proc.stdout.read().strip().splitlines()[-1])
+
+    out = play("--rate", "0.5")
+    assert out["published"] == 6 and len(got) == 6
+    assert got[-1] - got[0] == pytest.approx(1.0, abs=0.25)  # 0.5 s of bag at half speed
+    assert out["timing_error_ms_p95"] < 50
+    out = play("--start-offset", "0.3")
+    assert out["published"] == 3 and len(got) == 3  # poses at 0.3, 0.4 and 0.5 s
+    assert main(["bag", "play", str(ros.tmp / "p"), "--rate", "0"]) == 2
+
+
+def test_sigterm_closes_the_bag_cleanly(ros, world):  # noqa: F811
+    camera(ros, world, "bunny", "-p", "reliable:=true")
+    rec = start_recorder(ros, ros.tmp / "term", "--topics", "camera/image_raw", "camera/pose")
+    time.sleep(3.0)
+    os.killpg(rec.pid, signal.SIGTERM)
+    assert rec.wait(timeout=10) == 0
+    summary = json.loads((ros.tmp / "recorder.log").read_text().strip().splitlines()[-1])
+    info = bag_info(ros.tmp / "term")
+    assert info["topics"]["camera/image_raw"]["count"] == summary["messages"]["camera/image_raw"] > 0
