@@ -15,18 +15,22 @@ EXECUTABLES = {
     "fd-virtual-camera": "fd_active_recog.ros.virtual_camera_node:main",
     "virtual_camera": "fd_active_recog.ros.virtual_camera_node:main",
     "bag_recorder": "fd_active_recog.ros.bag_nodes:recorder_main",
+    "fd-sim-arm": "fd_active_recog.sim.arm_driver_node:main",
+    "sim_arm": "fd_active_recog.sim.arm_driver_node:main",
 }
 
 setup(
     name=PACKAGE,
     version="0.1.0",
-    packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
+    # The simulator lives in the top-level sim/ folder and installs as fd_active_recog.sim.
+    packages=[*find_packages(include=[PACKAGE, f"{PACKAGE}.*"]), f"{PACKAGE}.sim"],
+    package_dir={f"{PACKAGE}.sim": "sim"},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
     ],
-    package_data={PACKAGE: ["data/*"]},
+    package_data={f"{PACKAGE}.sim": ["urdf/*.urdf"]},
     install_requires=["setuptools", "numpy", "scipy", "opencv-python-headless", "trimesh", "PyYAML", "tqdm"],
     extras_require={"test": ["pytest", "hypothesis"]},
     zip_safe=True,

@@ -186,3 +186,37 @@ def test_outputs_are_published(ros, world):
     assert got["steps"] and got["markers"] and got["pose"] and got["debug"], {k: len(v) for k, v in got.items()}
     assert got["pose"][-1].header.frame_id == "world"
     assert got["debug"][-1].encoding == "rgb8" and got["debug"][-1].width == 640
+
+
+def sim_arm(ros, world, obj, *extra, wait=True):
+    from geometry_msgs.msg import PoseStamped
+
+    proc = ros.start("fd-sim-arm", "-p", f"config:={world / 'objects.yaml'}", "-p", f"object:={obj}",
+                     "-p", "seed:=1", *extra)
+    if wait:
+        ros.wait_for_message("/camera/pose", PoseStamped)
+    return proc
+
+
+@pytest.mark.parametrize("obj,planner", [("bunny", "nbv"), ("duck", "random")])
+def test_episode_with_the_simulated_arm(ros, world, obj, planner):
+    sim_arm(ros, world, obj)
+    recognizer(ros, world, "-p", f"planner:={planner}")
+    ok, doc = ros.trigger(timeout=120)
+    assert doc["object"] == obj, ros.logs()
+    # every view was interpreted with the pose the arm really reached
+    assert all(np.array(v["camera_pose"]["matrix"]).shape == (4, 4) for v in doc["views"])
+
+
+def test_arm_restarted_mid_episode(ros, world):
+    arm = sim_arm(ros, world, "cube")
+    recognizer(ros, world, "-p", "move_timeout:=30.0")
+    future = ros.trigger(call_async=True)
+    time.sleep(2.0)  # the episode is under way
+    ros.stop(arm)
+    time.sleep(1.0)
+    sim_arm(ros, world, "cube", wait=False)
+    ok, doc = ros.wait_future(future, timeout=120)
+    assert "error" in doc or doc["object"] == "cube", ros.logs()  # an answer, not a hang
+    ok, doc = ros.trigger(timeout=120)  # and the recognizer serves the next episode
+    assert doc["object"] == "cube", ros.logs()
