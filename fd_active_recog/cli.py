@@ -192,15 +192,29 @@ def cmd_render_scenes(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """Main job on the bundled objects: build or reuse the database, then run active-recognition
-    episodes (next best view) around rendered objects and print each result and a summary."""
+    """Main job on the bundled objects: build or reuse the database, then either one episode with
+    the simulated arm and the recognizer as separate ROS 2 processes (default), or `--offline`
+    episodes with the virtual camera and no ROS."""
     config = Path(args.config) if args.config else default_config_path()
     db_path = cache_dir() / f"{config.stem}_{args.views}.npz"
     print(f"database: {db_path}", file=sys.stderr)
     build_or_reuse(config, db_path, args.views)
-    sim = argparse.Namespace(db=str(db_path), planner=args.planner, trials=args.count, seed=args.seed, json=True,
-                             params=None, max_views=None, objects=None, noise=3.0)
-    return cmd_simulate(sim)
+    if args.offline:
+        sim = argparse.Namespace(db=str(db_path), planner=args.planner, trials=args.count, seed=args.seed, json=True,
+                                 params=None, max_views=None, objects=[args.object] if args.object else None,
+                                 noise=3.0)
+        return cmd_simulate(sim)
+    from .ros.demo import run_demo
+
+    models, _ = load_objects_config(config)
+    names = [m.name for m in models]
+    if args.object and args.object not in names:
+        raise ConfigError(f"--object {args.object!r} is not one of {names}")
+    obj = args.object or names[int(np.random.default_rng(args.seed).integers(len(names)))]
+    picture = Path(args.picture) if args.picture else cache_dir() / "demo" / f"episode_{obj}_{args.seed}.png"
+    verdict = run_demo(db_path, config, obj, args.seed, args.planner, picture)
+    print(json.dumps(verdict))
+    return 0 if verdict["correct"] else 1
 
 
 def load_active_params(path: str | None):
@@ -406,12 +420,15 @@ def build_parser() -> argparse.ArgumentParser:
     bn.add_argument("--info-topic", default="camera/camera_info")
     bag.set_defaults(func=cmd_bag)
 
-    d = sub.add_parser("demo", help="build or reuse the default database and run active-recognition episodes")
+    d = sub.add_parser("demo", help="one active-recognition episode: simulated arm + recognizer over ROS 2")
     d.add_argument("--config", help="objects YAML (default: the bundled config/objects.yaml)")
     d.add_argument("--views", type=int, default=320)
-    d.add_argument("--count", type=int, default=19, help="episodes")
-    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--object", help="object to place (default: a random default object)")
+    d.add_argument("--seed", type=int, default=0, help="object choice, placement and noise")
     d.add_argument("--planner", choices=["nbv", "random", "fixed"], default="nbv")
+    d.add_argument("--picture", help="where to write the episode picture (default: the cache folder)")
+    d.add_argument("--offline", action="store_true", help="offline episodes with the virtual camera, no ROS")
+    d.add_argument("--count", type=int, default=19, help="episodes with --offline")
     d.set_defaults(func=cmd_demo)
     return parser
 

@@ -86,21 +86,46 @@ def validate_image(image: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(out)
 
 
+def _distance_lut(colour: np.ndarray) -> np.ndarray:
+    """|value - colour| per channel as a lookup table: far faster than array arithmetic."""
+    return np.abs(np.arange(256)[:, None] - colour[None, :]).clip(0, 255).astype(np.uint8)
+
+
+def background_modes(border: np.ndarray, min_contrast: float, max_modes: int = 3) -> list[np.ndarray]:
+    """Background colours seen on the image border: the median when the border is one colour,
+    else the k-means modes that cover at least a fifth of it (e.g. a table and the void beyond it;
+    an object cut by the border covers less and stays foreground)."""
+    median = np.median(border, axis=0)
+    if np.mean(np.abs(border - median).max(axis=1) < min_contrast) >= 0.95:
+        return [median]
+    samples = border.reshape(len(border), -1).astype(np.float32)
+    k = min(max_modes, len(samples))
+    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 1.0)
+    _, labels, centres = cv2.kmeans(samples, k, None, criteria, 2, cv2.KMEANS_PP_CENTERS)
+    share = np.bincount(labels.ravel(), minlength=k) / len(labels)
+    modes = [centres[i] for i in range(k) if share[i] >= 0.2]
+    return modes or [median]
+
+
 def _score_function(img: np.ndarray, params: SegmentationParams):
     """Per-pixel foreground score (uint8, higher = object) for the chosen method, fitted on `img`."""
     if params.method == "border":
         pix = img if img.ndim == 3 else img[:, :, None]
         border = np.concatenate([pix[0], pix[-1], pix[:, 0], pix[:, -1]])
-        background = np.median(border, axis=0)
-        # |value - background| per channel as a lookup table: far faster than array arithmetic.
-        lut = np.abs(np.arange(256)[:, None] - background[None, :]).clip(0, 255).astype(np.uint8)
-        lut3 = lut.reshape(1, 256, -1)
+        luts = [lut.reshape(1, 256, -1) if img.ndim == 3 else lut[:, 0]
+                for lut in (_distance_lut(b) for b in background_modes(border, params.min_contrast))]
 
         def score(x: np.ndarray) -> np.ndarray:
-            if x.ndim == 3:
-                channels = cv2.split(cv2.LUT(x, lut3))
-                return cv2.max(cv2.max(channels[0], channels[1]), channels[2])
-            return cv2.LUT(x, lut[:, 0])
+            # Distance to the nearest background colour (the table, the void beyond it, ...).
+            out = None
+            for lut in luts:
+                if x.ndim == 3:
+                    channels = cv2.split(cv2.LUT(x, lut))
+                    d = cv2.max(cv2.max(channels[0], channels[1]), channels[2])
+                else:
+                    d = cv2.LUT(x, lut)
+                out = d if out is None else cv2.min(out, d)
+            return out
 
         return score
     invert = params.dark_object
@@ -198,17 +223,24 @@ def contour_from_mask(
     contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     if not contours:
         return ContourResult(None, no_object=True, mask=mask)
-    areas = [cv2.contourArea(c) for c in contours]
-    best = contours[int(np.argmax(areas))].reshape(-1, 2)
-    area = float(max(areas))
+    h, w = mask.shape[:2]
+    m = border_margin_px
+
+    def on_border(c: np.ndarray) -> bool:
+        c = c.reshape(-1, 2)
+        return bool((c[:, 0] < m).any() or (c[:, 1] < m).any() or (c[:, 0] >= w - m).any() or (c[:, 1] >= h - m).any())
+
+    areas = np.array([cv2.contourArea(c) for c in contours])
+    # The object is the largest region clear of the border when there is one big enough: regions
+    # cut by the border are more often the arm, the table edge or the void beyond it.
+    inside = np.array([not on_border(c) for c in contours]) & (areas >= max(min_area_px, 1.0))
+    pick = int(np.argmax(np.where(inside, areas, -1))) if inside.any() else int(np.argmax(areas))
+    best = contours[pick].reshape(-1, 2)
+    area = float(areas[pick])
     edge = outward_offset(best)
     if len(best) < 3 or area <= 0:
         return ContourResult(None, area_px=area, no_object=True, mask=mask)
-    h, w = mask.shape[:2]
-    m = border_margin_px
-    touches = bool(
-        (best[:, 0] < m).any() or (best[:, 1] < m).any() or (best[:, 0] >= w - m).any() or (best[:, 1] >= h - m).any()
-    )
+    touches = on_border(best)
     return ContourResult(
         resample_closed(edge, n),
         area_px=area,

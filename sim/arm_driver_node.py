@@ -9,6 +9,7 @@ stamp per frame at a fixed rate.
 
 from __future__ import annotations
 
+import json
 import threading
 import time
 
@@ -18,6 +19,7 @@ from geometry_msgs.msg import PoseStamped
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, JointState
+from std_msgs.msg import String
 
 from fd_active_recog.camera import intrinsics_for_fov
 from fd_active_recog.cli import default_config_path
@@ -29,6 +31,21 @@ from fd_active_recog.ros.conversions import array_to_image, intrinsics_to_camera
 from fd_active_recog.ros.node_main import spin_node
 from fd_active_recog.ros.qos import COMMAND, SENSOR
 from fd_active_recog.viewsphere import view_sphere_for_count
+
+
+def segmentation_iou(frame) -> float:
+    """IoU of the recognizer's segmentation (largest outer contour, filled) with the true mask."""
+    import cv2
+
+    from fd_active_recog.contour import extract_contour
+
+    contour = extract_contour(frame.rgb)
+    if contour.polygon is None:
+        return 0.0
+    filled = np.zeros_like(frame.object_mask)
+    cv2.fillPoly(filled, [np.round(contour.polygon).astype(np.int32)], 1)
+    truth = frame.object_mask.astype(bool)
+    return float((filled.astype(bool) & truth).sum() / max((filled.astype(bool) | truth).sum(), 1))
 
 
 def resting_pose(model, rng: np.random.Generator, yaw: float | None = None) -> np.ndarray:
@@ -78,6 +95,8 @@ class SimArmNode(Node):
         self.info_pub = self.create_publisher(CameraInfo, "camera/camera_info", qos)
         self.pose_pub = self.create_publisher(PoseStamped, "camera/pose", qos)
         self.joints_pub = self.create_publisher(JointState, "joint_states", COMMAND)
+        # The simulator's truth, for demos and benchmarks: object name and its own frame in world.
+        self.truth_pub = self.create_publisher(String, "~/ground_truth", COMMAND)
         self.create_subscription(PoseStamped, "next_view", self._on_next_view, COMMAND)
         self._stop = threading.Event()
         self._ready = threading.Event()
@@ -156,6 +175,10 @@ class SimArmNode(Node):
                 self.pose_pub.publish(pose_stamped(T, world, stamp))
                 self.depth_pub.publish(array_to_image(frame.depth, "32FC1", optical, stamp))
                 self.image_pub.publish(array_to_image(frame.rgb, "rgb8", optical, stamp))
+                truth = self.T_world_centred @ make_transform(np.eye(3), -self.model.centre)
+                self.truth_pub.publish(String(data=json.dumps(
+                    {"object": self.model.name, "T_world_obj": truth.tolist(),
+                     "segmentation_iou": segmentation_iou(frame)})))
                 self._stop.wait(max(period - (time.monotonic() - t0), 0.0))
         except RCLError:
             pass  # the context went down during shutdown

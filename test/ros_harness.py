@@ -89,6 +89,9 @@ class RosSession:
 
         client = self.node.create_client(Trigger, service)
         assert client.wait_for_service(timeout_sec=wait), f"{service} never appeared\n{self.logs()}"
+        # wait_for_service sees the server, not that its reply writer has matched this client: a
+        # request sent at once can go unanswered under load.
+        time.sleep(0.5)
         future = client.call_async(Trigger.Request())
         if call_async:
             return future

@@ -91,3 +91,15 @@ def test_segmentation_methods():
         assert m.sum() == pytest.approx(np.pi * 80**2, rel=0.05)
     with pytest.raises(ConfigError):
         SegmentationParams(method="magic")
+
+
+def test_table_and_void_beyond_it_are_both_background():
+    img = np.full((480, 640, 3), (90, 92, 100), np.uint8)  # table
+    img[:150] = (250, 250, 250)  # the void beyond the table edge
+    cv2.rectangle(img, (560, 300), (640, 480), (200, 120, 40), -1)  # an arm part cut by the border
+    cv2.circle(img, (320, 300), 70, (210, 180, 120), -1)
+    img = np.clip(img + np.random.default_rng(0).normal(0, 3, img.shape), 0, 255).astype(np.uint8)
+    c = extract_contour(img)
+    assert c.usable and not c.touches_border
+    assert np.abs(c.points.mean(axis=0) - [320, 300]).max() < 2
+    assert c.area_px == pytest.approx(np.pi * 70**2, rel=0.05)

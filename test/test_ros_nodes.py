@@ -220,3 +220,24 @@ def test_arm_restarted_mid_episode(ros, world):
     assert "error" in doc or doc["object"] == "cube", ros.logs()  # an answer, not a hang
     ok, doc = ros.trigger(timeout=120)  # and the recognizer serves the next episode
     assert doc["object"] == "cube", ros.logs()
+
+
+def test_the_demo_command(tmp_path):
+    """The README's main job: arm and recognizer as separate processes, one episode, a picture."""
+    import json
+    import subprocess
+
+    from ros_harness import BIN, ros_env
+
+    env = ros_env(0)
+    env["FD_ACTIVE_RECOG_CACHE"] = str(tmp_path / "cache")
+    out = subprocess.run([str(BIN / "fd-active-recog"), "demo", "--object", "cube", "--seed", "2",
+                          "--picture", str(tmp_path / "episode.png")], env=env, capture_output=True, text=True,
+                         timeout=600)
+    verdict = json.loads(out.stdout.strip().splitlines()[-1])
+    assert verdict["truth"] == "cube" and verdict["recognised"] == "cube", out.stdout + out.stderr
+    assert out.returncode == 0
+    import cv2
+
+    picture = cv2.imread(str(tmp_path / "episode.png"))
+    assert picture is not None and picture.shape[1] >= 480 * verdict["views"]

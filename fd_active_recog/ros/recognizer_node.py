@@ -72,7 +72,8 @@ class RecognizerNode(Node):
         self.next_view_pub = self.create_publisher(PoseStamped, "next_view", COMMAND)
         self.object_pose_pub = self.create_publisher(PoseStamped, "~/object_pose", COMMAND)
         self.hypotheses_pub = self.create_publisher(MarkerArray, "~/hypotheses", COMMAND)
-        self.debug_pub = self.create_publisher(Image, "~/debug_image", SENSOR)
+        # Reliable: matches best-effort viewers too, and large images arrive whole.
+        self.debug_pub = self.create_publisher(Image, "~/debug_image", COMMAND)
         self.steps_pub = self.create_publisher(String, "~/steps", COMMAND)
         self.create_service(Trigger, "~/recognize", self._on_recognize, callback_group=service)
         self._episode = threading.Lock()
@@ -255,7 +256,8 @@ def debug_overlay(image: np.ndarray, engine: Engine, img_msg: Image) -> Image:
         masks.append((render_model_silhouette(m.vertices, m.faces, T_cam, view.camera), (255, 0, 0)))
     for mask, colour in masks:
         contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-        cv2.drawContours(canvas, contours, -1, colour, 2)
+        if contours:  # the object's outline only: the largest outer contour, as the recognizer uses
+            cv2.drawContours(canvas, [max(contours, key=cv2.contourArea)], -1, colour, 2)
     return array_to_image(canvas, "rgb8", img_msg.header.frame_id, img_msg.header.stamp)
 
 

@@ -1,0 +1,124 @@
+"""The one-command demo: simulated arm + recognizer as separate processes over loopback DDS, one
+`~/recognize` call, the result judged against the simulator's truth, a picture of the episode."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..geometry import rotation_angle_deg
+from ..messages import image_to_array
+
+
+def _env(domain: int) -> dict:
+    root = Path(__file__).resolve().parent.parent.parent
+    profile = root / "config" / "fastdds_fast_discovery.xml"
+    if not profile.exists():
+        profile = Path(sys.prefix) / "share" / "fd_active_recog" / "config" / "fastdds_fast_discovery.xml"
+    env = dict(os.environ)
+    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
+    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               PYOPENGL_PLATFORM=os.environ.get("PYOPENGL_PLATFORM", "egl"))
+    if profile.exists():
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
+    return env
+
+
+def episode_picture(images: list[np.ndarray], steps: list[dict], truth: str, answer: dict) -> np.ndarray:
+    """The views side by side (contour green, best hypothesis red) with the candidates per step."""
+    tiles = []
+    for k, img in enumerate(images):
+        tile = cv2.resize(img, (480, 360))
+        classes = steps[k]["classes"] if k < len(steps) else []
+        lines = [f"view {k + 1}"] + [f"{c['object']} {c['cost']:.1f}" for c in classes[:4]]
+        for i, text in enumerate(lines):
+            cv2.putText(tile, text, (6, 18 + 18 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
+        tiles.append(tile)
+    strip = np.hstack(tiles) if tiles else np.zeros((360, 480, 3), np.uint8)
+    banner = np.zeros((40, strip.shape[1], 3), np.uint8)
+    verdict = "RIGHT" if answer.get("object") == truth else "WRONG"
+    cv2.putText(banner, f"truth {truth} -> {answer.get('object')} ({verdict}, {answer.get('stop_reason')})",
+                (6, 26), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (255, 255, 255), 1, cv2.LINE_AA)
+    return np.vstack([banner, strip])
+
+
+def run_demo(db_path: Path, config: Path, obj: str, seed: int, planner: str, picture: Path) -> dict:
+    """Start both nodes, run one episode, print and return the verdict, write the picture."""
+    import rclpy
+    from sensor_msgs.msg import Image
+    from std_msgs.msg import String
+    from std_srvs.srv import Trigger
+
+    from .qos import COMMAND
+
+    domain = 100 + os.getpid() % 100
+    env = _env(domain)
+    exe = Path(sys.executable).parent
+    procs = [
+        subprocess.Popen([str(exe / "fd-sim-arm"), "--ros-args", "-p", f"config:={config}", "-p", f"object:={obj}",
+                          "-p", f"seed:={seed}"], env=env, start_new_session=True),
+        subprocess.Popen([str(exe / "fd-recognizer"), "--ros-args", "-p", f"database:={db_path}",
+                          "-p", f"planner:={planner}", "-p", f"seed:={seed}"], env=env, start_new_session=True),
+    ]
+    ctx = rclpy.Context()
+    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE",) if k in env})
+    rclpy.init(context=ctx, domain_id=domain)
+    node = rclpy.create_node("fd_demo", context=ctx)
+    debug, steps, truth = [], [], []
+    node.create_subscription(Image, "/recognizer/debug_image", lambda m: debug.append(image_to_array(m)), COMMAND)
+    node.create_subscription(String, "/recognizer/steps", lambda m: steps.append(json.loads(m.data)), COMMAND)
+    node.create_subscription(String, "/sim_arm/ground_truth", lambda m: truth.append(json.loads(m.data)), COMMAND)
+    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    try:
+        client = node.create_client(Trigger, "/recognizer/recognize")
+        if not client.wait_for_service(timeout_sec=60):
+            raise RuntimeError("the recognizer did not come up within 60 s")
+        deadline = time.monotonic() + 60
+        while not truth and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        time.sleep(1.0)  # let the debug image subscription be matched before the episode
+        future = client.call_async(Trigger.Request())
+        deadline = time.monotonic() + 300
+        while not future.done() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        for _ in range(20):
+            executor.spin_once(timeout_sec=0.05)
+        if not future.done():
+            raise RuntimeError("no answer from ~/recognize within 300 s")
+        answer = json.loads(future.result().message)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+        for p in procs:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGINT)
+        for p in procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+    gt = truth[-1] if truth else {}
+    verdict = {"truth": gt.get("object"), "recognised": answer.get("object"),
+               "correct": answer.get("object") == gt.get("object"), "success": answer.get("success"),
+               "stop_reason": answer.get("stop_reason"), "views": len(answer.get("views", [])),
+               "error": answer.get("error")}
+    if answer.get("object_pose") and gt.get("T_world_obj") and verdict["correct"]:
+        T_est, T_gt = np.array(answer["object_pose"]["matrix"]), np.array(gt["T_world_obj"])
+        verdict["position_error_m"] = float(np.linalg.norm(T_est[:3, 3] - T_gt[:3, 3]))
+        verdict["rotation_error_deg"] = rotation_angle_deg(T_est[:3, :3], T_gt[:3, :3])
+    verdict["segmentation_iou"] = gt.get("segmentation_iou")
+    verdict["episode_ms"] = answer.get("timings_ms", {}).get("episode")
+    picture.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(picture), cv2.cvtColor(episode_picture(debug, steps, gt.get("object"), answer),
+                                           cv2.COLOR_RGB2BGR))
+    verdict["picture"] = str(picture)
+    return verdict
