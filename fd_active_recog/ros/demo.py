@@ -116,6 +116,8 @@ def run_demo(db_path: Path, config: Path, obj: str, seed: int, planner: str, pic
         verdict["position_error_m"] = float(np.linalg.norm(T_est[:3, 3] - T_gt[:3, 3]))
         verdict["rotation_error_deg"] = rotation_angle_deg(T_est[:3, :3], T_gt[:3, :3])
     verdict["segmentation_iou"] = gt.get("segmentation_iou")
+    verdict["next_view_latency_ms"] = [v["next_view_latency_ms"] for v in answer.get("views", [])
+                                       if "next_view_latency_ms" in v]
     verdict["episode_ms"] = answer.get("timings_ms", {}).get("episode")
     picture.parent.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(picture), cv2.cvtColor(episode_picture(debug, steps, gt.get("object"), answer),

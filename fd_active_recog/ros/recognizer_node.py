@@ -98,7 +98,7 @@ class RecognizerNode(Node):
         with self._lock:
             self._camera_info = msg
 
-    def _pairs_after(self, after_ns: int) -> list[tuple[int, Image, np.ndarray]]:
+    def _pairs_after(self, after_ns: int) -> list[tuple[int, Image, np.ndarray, int]]:
         """(stamp, image, T_world_cam) of images that arrived after `after_ns` with a pose of the
         same stamp."""
         tol = int(self.get_parameter("pair_tolerance").value * 1e9)
@@ -109,10 +109,10 @@ class RecognizerNode(Node):
                 continue
             match = [p for s, p in poses if abs(s - stamp) <= tol]
             if match:
-                out.append((stamp, img, pose_to_matrix(match[-1].pose)))
+                out.append((stamp, img, pose_to_matrix(match[-1].pose), arrived))
         return out
 
-    def _wait_for_view(self, after_ns: int, timeout: float, settle: bool) -> tuple[int, Image, np.ndarray]:
+    def _wait_for_view(self, after_ns: int, timeout: float, settle: bool) -> tuple[int, Image, np.ndarray, int]:
         """The first (image, pose) pair after `after_ns`; with `settle`, the first one taken once the
         camera has stood still for `settle_frames` frames (the arm has arrived, or stopped short)."""
         need = int(self.get_parameter("settle_frames").value) if settle else 1
@@ -124,7 +124,7 @@ class RecognizerNode(Node):
                 pairs = self._pairs_after(after_ns)
                 if len(pairs) >= need:
                     run = 1
-                    for (_, _, a), (_, _, b) in zip(pairs[:-1], pairs[1:], strict=True):
+                    for (_, _, a, _), (_, _, b, _) in zip(pairs[:-1], pairs[1:], strict=True):
                         still = np.linalg.norm(a[:3, 3] - b[:3, 3]) < max_t and (
                             np.arccos(np.clip((np.trace(a[:3, :3].T @ b[:3, :3]) - 1) / 2, -1, 1)) < max_r
                         )
@@ -187,7 +187,8 @@ class RecognizerNode(Node):
         engine.reset()
         world = str(self.get_parameter("world_frame").value)
         after = self.get_clock().now().nanoseconds
-        stamp, img_msg, T = self._wait_for_view(after, float(self.get_parameter("image_timeout").value), settle=False)
+        stamp, img_msg, T, arrived = self._wait_for_view(after, float(self.get_parameter("image_timeout").value),
+                                                         settle=False)
         views = []
         while True:
             with self._lock:
@@ -197,15 +198,17 @@ class RecognizerNode(Node):
             camera = camera_info_to_intrinsics(info)
             image = compressed_to_array(img_msg) if isinstance(img_msg, CompressedImage) else image_to_array(img_msg)
             step = engine.observe(image, camera, T)
-            views.append({"stamp_ns": stamp, "camera_pose": {"matrix": T.tolist()}})
+            view = {"stamp_ns": stamp, "camera_pose": {"matrix": T.tolist()}}
+            views.append(view)
             self._publish_step(step, image, img_msg, stamp)
             nxt = engine.next_view()
             if nxt is None:
                 break
             requested_at = self.get_clock().now()
             self.next_view_pub.publish(pose_stamped(nxt, world, requested_at.to_msg()))
+            view["next_view_latency_ms"] = (requested_at.nanoseconds - arrived) / 1e6  # image in -> request out
             self.get_logger().info(f"step {step.index}: {len(step.classes)} classes left, next view requested")
-            stamp, img_msg, T = self._wait_for_view(
+            stamp, img_msg, T, arrived = self._wait_for_view(
                 requested_at.nanoseconds, float(self.get_parameter("move_timeout").value), settle=True
             )
         result = engine.result()

@@ -1,0 +1,67 @@
+"""ROS benchmark (issue 4): the demo loop over random placements of the default objects.
+
+Each placement starts the simulated arm and the recognizer as separate processes, calls
+`~/recognize` once and judges the answer against the simulator's truth. Prints success, views,
+episode time, image-to-`next_view` latency and the segmentation IoU against simulator masks.
+
+    .venv/bin/python bench/ros_demo.py [--placements 50] [--seed 0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from fd_active_recog.cli import build_or_reuse, cache_dir, default_config_path  # noqa: E402
+from fd_active_recog.models import load_objects_config  # noqa: E402
+from fd_active_recog.ros.demo import run_demo  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--placements", type=int, default=50)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--planner", default="nbv")
+    args = ap.parse_args()
+    config = default_config_path()
+    db_path = cache_dir() / f"{config.stem}_320.npz"
+    build_or_reuse(config, db_path, progress=False)
+    names = [m.name for m in load_objects_config(config)[0]]
+    rng = np.random.default_rng(args.seed)
+    results = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in range(args.placements):
+            obj = names[int(rng.integers(len(names)))]
+            seed = int(rng.integers(1 << 16))
+            v = run_demo(db_path, config, obj, seed, args.planner, Path(tmp) / f"{k}.png")
+            results.append(v)
+            print(json.dumps(v), flush=True)
+    lat = [x for v in results for x in v["next_view_latency_ms"]]
+    seg = [v["segmentation_iou"] for v in results if v["segmentation_iou"] is not None]
+    summary = {
+        "placements": len(results),
+        "object_rate": float(np.mean([v["correct"] for v in results])),
+        "success_rate": float(np.mean([bool(v["success"]) and v["correct"] for v in results])),
+        "mean_views": float(np.mean([v["views"] for v in results])),
+        "mean_episode_s": float(np.mean([v["episode_ms"] or 0 for v in results]) / 1e3),
+        "next_view_latency_ms_median": float(np.median(lat)) if lat else None,
+        "next_view_latency_ms_p95": float(np.percentile(lat, 95)) if lat else None,
+        "segmentation_iou_median": float(np.median(seg)) if seg else None,
+        "median_rotation_error_deg": float(np.median([v["rotation_error_deg"] for v in results
+                                                      if "rotation_error_deg" in v])),
+        "median_position_error_m": float(np.median([v["position_error_m"] for v in results
+                                                    if "position_error_m" in v])),
+    }
+    print(json.dumps(summary))
+
+
+if __name__ == "__main__":
+    main()
