@@ -28,7 +28,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.xml")),
     ],
     package_data={f"{PACKAGE}.sim": ["urdf/*.urdf"]},
     install_requires=["setuptools", "numpy", "scipy", "opencv-python-headless", "trimesh", "PyYAML", "tqdm"],

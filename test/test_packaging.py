@@ -39,10 +39,12 @@ def test_colcon_build_installs_executables(tmp_path):
     prefix = tmp_path / "install" / "fd_active_recog"
     exe = prefix / "lib" / "fd_active_recog" / "fd-active-recog"
     assert exe.is_file() and os.access(exe, os.X_OK)
-    for name in ("recognizer", "virtual_camera", "fd-recognizer", "fd-virtual-camera"):
+    for name in ("recognizer", "virtual_camera", "sim_arm", "bag_recorder", "fd-recognizer", "fd-virtual-camera",
+                 "fd-sim-arm"):
         assert os.access(prefix / "lib" / "fd_active_recog" / name, os.X_OK), name
     assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / "fd_active_recog").is_file()
     assert (prefix / "share" / "fd_active_recog" / "config" / "objects.yaml").is_file()
+    assert list(prefix.glob("lib/python3*/site-packages/fd_active_recog/sim/urdf/rx90.urdf"))
     site = next(prefix.glob("lib/python3*/site-packages"))
     out = subprocess.run(
         [str(exe), "build-db", "--help"], env={**env, "PYTHONPATH": str(site)}, capture_output=True, text=True,

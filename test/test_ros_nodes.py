@@ -241,3 +241,40 @@ def test_the_demo_command(tmp_path):
 
     picture = cv2.imread(str(tmp_path / "episode.png"))
     assert picture is not None and picture.shape[1] >= 480 * verdict["views"]
+
+
+def test_sim_arm_parameter_file_and_unreachable_request(ros, world, tmp_path):
+    """A request the arm cannot reach is moved to the nearest reachable pose, and the pose
+    reported with the images is the one reached."""
+    from geometry_msgs.msg import PoseStamped
+
+    from fd_active_recog.nbv import camera_pose
+    from fd_active_recog.ros.conversions import pose_stamped, pose_to_matrix
+    from fd_active_recog.ros.qos import COMMAND, SENSOR
+
+    params = tmp_path / "arm.yaml"
+    params.write_text(f"sim_arm:\n  ros__parameters:\n    config: {world / 'objects.yaml'}\n    object: cone\n"
+                      "    rate: 5.0\n")
+    ros.start("fd-sim-arm", "--params-file", str(params))
+    ros.wait_for_message("/camera/pose", PoseStamped)
+    poses = []
+    ros.node.create_subscription(PoseStamped, "/camera/pose", lambda m: poses.append(pose_to_matrix(m.pose)), SENSOR)
+    pub = ros.node.create_publisher(PoseStamped, "/next_view", COMMAND)
+    far = camera_pose(np.zeros(3), np.array([1.0, 0.0, 0.05]) / np.linalg.norm([1.0, 0.0, 0.05]), 0.45)
+    import rclpy
+
+    executor = rclpy.executors.SingleThreadedExecutor(context=ros.context)
+    executor.add_node(ros.node)
+    time.sleep(0.5)
+    pub.publish(pose_stamped(far, "world", ros.node.get_clock().now().to_msg()))
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.1)
+        if len(poses) > 25 and np.allclose(poses[-1], poses[-5], atol=1e-4):
+            break
+    executor.remove_node(ros.node)
+    final = poses[-1]
+    assert np.linalg.norm(final[:3, 3] - far[:3, 3]) > 0.05  # it did not get there ...
+    look_far = far[:3, 3] + 0.45 * far[:3, 2]
+    look_final = final[:3, 3] + 0.45 * final[:3, 2]
+    assert np.linalg.norm(look_far - look_final) < 0.03  # ... but looks at the same point
