@@ -200,13 +200,15 @@ class RecognizerNode(Node):
             step = engine.observe(image, camera, T)
             view = {"stamp_ns": stamp, "camera_pose": {"matrix": T.tolist()}}
             views.append(view)
-            self._publish_step(step, image, img_msg, stamp)
             nxt = engine.next_view()
             if nxt is None:
+                self._publish_step(step, image, img_msg, stamp)
                 break
+            # The arm waits on this request: send it before the step record and the pictures.
             requested_at = self.get_clock().now()
             self.next_view_pub.publish(pose_stamped(nxt, world, requested_at.to_msg()))
             view["next_view_latency_ms"] = (requested_at.nanoseconds - arrived) / 1e6  # image in -> request out
+            self._publish_step(step, image, img_msg, stamp)
             self.get_logger().info(f"step {step.index}: {len(step.classes)} classes left, next view requested")
             stamp, img_msg, T, arrived = self._wait_for_view(
                 requested_at.nanoseconds, float(self.get_parameter("move_timeout").value), settle=True
