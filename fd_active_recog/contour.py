@@ -141,7 +141,13 @@ def _threshold(score: np.ndarray, params: SegmentationParams) -> float:
     if params.method == "fixed":
         return 255.0 - params.threshold if params.dark_object else params.threshold
     otsu, _ = cv2.threshold(score, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
-    return max(otsu, params.min_contrast) if params.method == "border" else otsu
+    if params.method != "border":
+        return otsu
+    # Otsu splits a shaded object into its lit and dark sides; the background's own spread on the
+    # border (noise, gentle shading) bounds what background can look like, so never go above it.
+    border = np.concatenate([score[0], score[-1], score[:, 0], score[:, -1]])
+    spread = 4.0 * float(np.percentile(border, 99))
+    return max(params.min_contrast, min(otsu, spread))
 
 
 def _mask(img: np.ndarray, score_fn, threshold: float, params: SegmentationParams, blur: bool) -> np.ndarray:
