@@ -34,7 +34,8 @@ def typestore():
     return get_typestore(Stores.ROS2_JAZZY)
 
 
-def _reader(path: Path):
+def open_bag(path: Path):
+    """An opened rosbags Reader; BagError for a missing or unreadable bag."""
     from rosbags.rosbag2 import Reader
 
     p = Path(path)
@@ -50,7 +51,7 @@ def _reader(path: Path):
 
 def bag_info(path: str | Path) -> dict:
     """Topics with types and counts, duration, start time, storage and files of a bag."""
-    reader = _reader(Path(path))
+    reader = open_bag(Path(path))
     try:
         topics = {}
         for c in reader.connections:
@@ -207,7 +208,7 @@ def read_frames(
     camera pose) of each view the recognizer used (from its `~/steps` records), if recorded."""
     from .messages import camera_info_to_intrinsics, compressed_to_array, image_to_array, pose_to_matrix, stamp_ns
 
-    reader = _reader(Path(path))
+    reader = open_bag(Path(path))
     store = typestore()
     try:
         conns = reader.connections

@@ -10,7 +10,7 @@ from pathlib import Path
 import rclpy
 from rclpy.node import Node
 
-from ..bags import DEFAULT_TOPICS, SegmentedBagWriter, _reader
+from ..bags import DEFAULT_TOPICS, SegmentedBagWriter, open_bag
 from ..errors import BagError
 from .qos import COMMAND, SENSOR
 
@@ -108,7 +108,7 @@ def play(path: str, rate: float = 1.0, start_offset: float = 0.0, loop: bool = F
     if not rate > 0:
         raise BagError(f"--rate must be positive, got {rate}")
     remap = remap or {}
-    reader = _reader(Path(path))
+    reader = open_bag(Path(path))
     conns = [c for c in reader.connections if not topics or c.topic.lstrip("/") in {t.lstrip("/") for t in topics}]
     if not conns:
         reader.close()
