@@ -18,7 +18,7 @@ from .geometry import make_transform
 from .hypotheses import HypothesisParams, HypothesisTracker, Observation
 from .models import ObjectModel
 from .nbv import Plan, Planner, PlannerParams, Reachability, camera_pose, scene_sphere
-from .recognizer import RecognizerParams, SingleViewRecognizer, Timer, scene_contour
+from .recognizer import RecognizerParams, SingleViewRecognizer, Timer
 from .refine import ObservedView, RefineParams, refine_pose
 
 STOP_REASONS = ("single_hypothesis", "confidence_margin", "max_views", "no_reachable_view", "indistinguishable",
@@ -180,8 +180,8 @@ class Engine:
         timer.lap("recognize")
         k = len(self.steps)
         self.learn_reachability(T_world_cam)
-        if single.contour is not None and single.contour.usable:
-            scene = scene_contour(single.contour.polygon, camera, self.db.n_samples)
+        if single.scene is not None:  # set whenever the image gave a usable contour
+            scene = single.scene
             obs = Observation(scene, scene.Z[self.db.k_index], T_world_cam)
             self.tracker.add_view(obs, single.candidates)
             self.seen.append(ObservedView(single.contour.mask, camera, np.asarray(T_world_cam, float)))

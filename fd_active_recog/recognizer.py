@@ -96,7 +96,7 @@ class ViewResult:
     ambiguous: bool
     timings_ms: dict[str, float]
     contour: ContourResult | None = None
-    scene_Zh: np.ndarray | None = None  # kept descriptors of the scene (virtual camera)
+    scene: SceneContour | None = None  # the scene contour in its virtual camera, for later views
     error: str | None = None
 
     @property
@@ -218,7 +218,7 @@ class SingleViewRecognizer:
             rows, J = rows[plausible], J[plausible]
             if len(rows) == 0:
                 timer.lap("identification")
-                return ViewResult([], {}, False, timer.done(), scene_Zh=Zh, error="no object of a plausible size")
+                return ViewResult([], {}, False, timer.done(), scene=scene, error="no object of a plausible size")
         limit = p.identify_ratio * J.min() + p.identify_floor
         pick = np.nonzero(J <= limit)[0]
         pick = pick[np.argsort(J[pick])]
@@ -241,7 +241,7 @@ class SingleViewRecognizer:
         order = order[finite]
         if len(order) == 0:
             timer.lap("pose")
-            return ViewResult([], {}, False, timer.done(), scene_Zh=Zh, error="no candidate of a plausible size")
+            return ViewResult([], {}, False, timer.done(), scene=scene, error="no candidate of a plausible size")
         keep = cost[order] <= p.fine_ratio * cost[order[0]] + p.fine_floor
         order = order[keep][: p.max_candidates]
         timer.lap("pose")
@@ -277,7 +277,7 @@ class SingleViewRecognizer:
             for j, i in enumerate(order)
         ]
         timer.lap("refine")
-        return ViewResult(candidates, {}, self._ambiguous(candidates), timer.done(), scene_Zh=Zh)
+        return ViewResult(candidates, {}, self._ambiguous(candidates), timer.done(), scene=scene)
 
     def _diverse(self, ranked: np.ndarray, objects: np.ndarray) -> np.ndarray:
         """Best-first candidates, at most `views_per_object` per object, `max_pose_candidates` in all.
