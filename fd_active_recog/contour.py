@@ -137,25 +137,39 @@ def _score_function(img: np.ndarray, params: SegmentationParams):
     return grey_score
 
 
-def _threshold(score: np.ndarray, params: SegmentationParams) -> float:
+def _threshold(score: np.ndarray, params: SegmentationParams) -> tuple[float, float]:
+    """(edge, fill) thresholds. The edge threshold (Otsu, never below min_contrast) puts the
+    outline at about half the contrast. The fill threshold is lower, bounded by the background's
+    own spread on the border, so that the shaded side of an object still counts as object."""
     if params.method == "fixed":
-        return 255.0 - params.threshold if params.dark_object else params.threshold
+        t = 255.0 - params.threshold if params.dark_object else params.threshold
+        return t, t
     otsu, _ = cv2.threshold(score, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
     if params.method != "border":
-        return otsu
-    # Otsu splits a shaded object into its lit and dark sides; the background's own spread on the
-    # border (noise, gentle shading) bounds what background can look like, so never go above it.
+        return otsu, otsu
+    edge = max(params.min_contrast, otsu)
     border = np.concatenate([score[0], score[-1], score[:, 0], score[:, -1]])
-    spread = 4.0 * float(np.percentile(border, 99))
-    return max(params.min_contrast, min(otsu, spread))
+    fill = max(params.min_contrast, min(edge, 4.0 * float(np.percentile(border, 99))))
+    return edge, fill
 
 
-def _mask(img: np.ndarray, score_fn, threshold: float, params: SegmentationParams, blur: bool) -> np.ndarray:
+FILL_MARGIN = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+
+
+def _mask(img: np.ndarray, score_fn, thresholds: tuple[float, float], params: SegmentationParams,
+          blur: bool) -> np.ndarray:
     if blur and params.blur_sigma > 0:
         # A 3x3 kernel is enough for sigma <= 1 and several times cheaper than the automatic size.
         ksize = (3, 3) if params.blur_sigma <= 1.0 else (0, 0)
         img = cv2.GaussianBlur(img, ksize, params.blur_sigma)
-    _, mask = cv2.threshold(score_fn(img), threshold, 1, cv2.THRESH_BINARY)
+    score = score_fn(img)
+    edge, fill = thresholds
+    _, mask = cv2.threshold(score, edge, 1, cv2.THRESH_BINARY)
+    if fill < edge:
+        # Low-contrast parts join the object, minus a 2-pixel rim: the blurred halo around
+        # bright parts would otherwise grow the outline.
+        _, low = cv2.threshold(score, fill, 1, cv2.THRESH_BINARY)
+        mask = cv2.bitwise_or(mask, cv2.erode(low, FILL_MARGIN))
     if params.open_radius > 0:
         k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * params.open_radius + 1,) * 2)
         mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, k)
