@@ -26,15 +26,7 @@ BIN = Path(sys.executable).parent
 from fd_active_recog.bags import bag_info, read_frames  # noqa: E402
 from fd_active_recog.cli import build_or_reuse, cache_dir, default_config_path  # noqa: E402
 from fd_active_recog.recognizer import SingleViewRecognizer  # noqa: E402
-
-
-def ros_env(domain: int) -> dict:
-    env = dict(os.environ)
-    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
-    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               FASTRTPS_DEFAULT_PROFILES_FILE=str(ROOT / "config" / "fastdds_fast_discovery.xml"),
-               PYOPENGL_PLATFORM=os.environ.get("PYOPENGL_PLATFORM", "egl"))
-    return env
+from fd_active_recog.ros.node_main import child_ros_env  # noqa: E402
 
 
 def main() -> None:
@@ -43,7 +35,7 @@ def main() -> None:
     ap.add_argument("--rate", type=float, default=30.0)
     ap.add_argument("--storage", default="mcap", choices=["mcap", "sqlite3"])
     args = ap.parse_args()
-    env = ros_env(90 + os.getpid() % 10)
+    env = child_ros_env(90 + os.getpid() % 10)
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / "throughput"
         rec = subprocess.Popen([str(BIN / "fd-active-recog"), "bag", "record", "--out", str(bag), "--reliable",

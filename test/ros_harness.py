@@ -11,23 +11,14 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+from fd_active_recog.ros.node_main import child_ros_env
+
 BIN = Path(sys.executable).parent
 _domains = itertools.count((os.getpid() * 7) % 60 + 20)
 
 
 def ros_env(domain: int) -> dict:
-    env = dict(os.environ)
-    # A child that inherits the bootstrap flag without LD_LIBRARY_PATH cannot load rcl: let it bootstrap.
-    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
-    env.update(
-        ROS_DOMAIN_ID=str(domain),
-        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-        FASTRTPS_DEFAULT_PROFILES_FILE=str(ROOT / "config" / "fastdds_fast_discovery.xml"),
-        PYOPENGL_PLATFORM=os.environ.get("PYOPENGL_PLATFORM", "egl"),
-        PYTHONUNBUFFERED="1",
-    )
-    return env
+    return child_ros_env(domain)
 
 
 class RosSession:

@@ -16,20 +16,7 @@ import numpy as np
 
 from ..geometry import rotation_angle_deg
 from ..messages import image_to_array
-
-
-def _env(domain: int) -> dict:
-    root = Path(__file__).resolve().parent.parent.parent
-    profile = root / "config" / "fastdds_fast_discovery.xml"
-    if not profile.exists():
-        profile = Path(sys.prefix) / "share" / "fd_active_recog" / "config" / "fastdds_fast_discovery.xml"
-    env = dict(os.environ)
-    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
-    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               PYOPENGL_PLATFORM=os.environ.get("PYOPENGL_PLATFORM", "egl"))
-    if profile.exists():
-        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
-    return env
+from .node_main import child_ros_env
 
 
 def episode_picture(images: list[np.ndarray], steps: list[dict], truth: str, answer: dict) -> np.ndarray:
@@ -60,7 +47,7 @@ def run_demo(db_path: Path, config: Path, obj: str, seed: int, planner: str, pic
     from .qos import COMMAND
 
     domain = 100 + os.getpid() % 100
-    env = _env(domain)
+    env = child_ros_env(domain)
     exe = Path(sys.executable).parent
     procs = [
         subprocess.Popen([str(exe / "fd-sim-arm"), "--ros-args", "-p", f"config:={config}", "-p", f"object:={obj}",
