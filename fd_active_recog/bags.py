@@ -13,6 +13,7 @@ import yaml
 
 from .camera import CameraIntrinsics
 from .errors import BagError, FdError, ImageError
+from .geometry import poses_close
 
 # What `bag record` takes by default: the camera side and the recognizer's outputs.
 DEFAULT_TOPICS = {
@@ -269,11 +270,7 @@ def settled_frames(frames: list[Frame], settle_frames: int = 2, translation: flo
     out: list[Frame] = []
     run = 1
     for prev, cur in zip(frames[:-1], frames[1:], strict=True):
-        dR = prev.T_world_cam[:3, :3].T @ cur.T_world_cam[:3, :3]
-        still = np.linalg.norm(prev.T_world_cam[:3, 3] - cur.T_world_cam[:3, 3]) < translation and (
-            np.degrees(np.arccos(np.clip((np.trace(dR) - 1) / 2, -1, 1))) < rotation_deg
-        )
-        run = run + 1 if still else 1
+        run = run + 1 if poses_close(prev.T_world_cam, cur.T_world_cam, translation, rotation_deg) else 1
         if run == settle_frames:
             out.append(cur)
     if not out and frames:

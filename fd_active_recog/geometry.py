@@ -93,3 +93,10 @@ def transform_points(T: np.ndarray, points: np.ndarray) -> np.ndarray:
 def random_rotation(rng: np.random.Generator) -> np.ndarray:
     """Uniformly distributed random rotation matrix."""
     return Rotation.random(random_state=rng).as_matrix()
+
+
+def poses_close(a: np.ndarray, b: np.ndarray, max_translation: float, max_rotation_deg: float) -> bool:
+    """True when two 4x4 poses differ by less than both limits (a camera standing still)."""
+    cos = (np.trace(a[:3, :3].T @ b[:3, :3]) - 1.0) / 2.0
+    return bool(np.linalg.norm(a[:3, 3] - b[:3, 3]) < max_translation
+                and np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))) < max_rotation_deg)

@@ -21,6 +21,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from ..database import load_database, models_from_manifest
 from ..engine import Engine, result_document
 from ..errors import FdError
+from ..geometry import poses_close
 from .conversions import (
     array_to_image,
     camera_info_to_intrinsics,
@@ -117,7 +118,7 @@ class RecognizerNode(Node):
         camera has stood still for `settle_frames` frames (the arm has arrived, or stopped short)."""
         need = int(self.get_parameter("settle_frames").value) if settle else 1
         max_t = float(self.get_parameter("settle_translation").value)
-        max_r = np.radians(float(self.get_parameter("settle_rotation_deg").value))
+        max_r = float(self.get_parameter("settle_rotation_deg").value)
         deadline = time.monotonic() + timeout
         with self._lock:
             while True:
@@ -125,10 +126,7 @@ class RecognizerNode(Node):
                 if len(pairs) >= need:
                     run = 1
                     for (_, _, a, _), (_, _, b, _) in zip(pairs[:-1], pairs[1:], strict=True):
-                        still = np.linalg.norm(a[:3, 3] - b[:3, 3]) < max_t and (
-                            np.arccos(np.clip((np.trace(a[:3, :3].T @ b[:3, :3]) - 1) / 2, -1, 1)) < max_r
-                        )
-                        run = run + 1 if still else 1
+                        run = run + 1 if poses_close(a, b, max_t, max_r) else 1
                     if run >= need:
                         return pairs[-1]
                 remaining = deadline - time.monotonic()
