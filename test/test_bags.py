@@ -211,8 +211,9 @@ def test_record_an_episode_then_recognise_offline_and_replay_live(ros, world):  
     for proc, _ in list(ros.procs):
         ros.stop(proc)
     recognizer(ros, world)
-    player = subprocess.Popen([str(BIN / "fd-active-recog"), "bag", "play", str(ros.tmp / "ep"), "--topics",
-                               "camera/image_raw", "camera/pose", "camera/camera_info"], env=ros.env,
+    # Half speed: a loaded machine (the whole suite on 2 cores) must not make the subscriber miss frames.
+    player = subprocess.Popen([str(BIN / "fd-active-recog"), "bag", "play", str(ros.tmp / "ep"), "--rate", "0.5",
+                               "--topics", "camera/image_raw", "camera/pose", "camera/camera_info"], env=ros.env,
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
     time.sleep(1.5)  # the player waits 1 s for discovery, then replays from the start
     ok, replayed = ros.trigger()
