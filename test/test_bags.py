@@ -212,12 +212,16 @@ def test_record_an_episode_then_recognise_offline_and_replay_live(ros, world):  
         ros.stop(proc)
     recognizer(ros, world)
     # Half speed: a loaded machine (the whole suite on 2 cores) must not make the subscriber miss frames.
+    # Looped: the bag cannot obey this recognizer's requests, so a slow step could otherwise wait
+    # past the end of the bag for a camera that never settles again.
     player = subprocess.Popen([str(BIN / "fd-active-recog"), "bag", "play", str(ros.tmp / "ep"), "--rate", "0.5",
-                               "--topics", "camera/image_raw", "camera/pose", "camera/camera_info"], env=ros.env,
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+                               "--loop", "--topics", "camera/image_raw", "camera/pose", "camera/camera_info"],
+                              env=ros.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                              start_new_session=True)
     time.sleep(1.5)  # the player waits 1 s for discovery, then replays from the start
     ok, replayed = ros.trigger()
-    player.wait(timeout=60)
+    os.killpg(player.pid, signal.SIGINT)
+    player.wait(timeout=20)
     assert replayed.get("object") == live["object"], (replayed, ros.logs(), player.stdout.read())
 
 

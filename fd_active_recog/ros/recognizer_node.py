@@ -80,6 +80,13 @@ class RecognizerNode(Node):
         self._episode = threading.Lock()
         self._engine: Engine | None = None
         self._engine_key: tuple | None = None
+        # Load the database now, so the first trigger does not spend seconds on it while frames
+        # go by; a bad or missing database is reported here and again on every trigger.
+        try:
+            if self.get_parameter("database").value:
+                self._get_engine()
+        except (FdError, OSError, ValueError) as exc:
+            self.get_logger().error(f"database not loaded: {exc}")
         self.get_logger().info("ready: call ~/recognize to run an episode")
 
     # -- sensor side ----------------------------------------------------------------------
