@@ -130,18 +130,21 @@ class RecognizerNode(Node):
         with self._lock:
             while True:
                 pairs = self._pairs_after(after_ns)
-                if len(pairs) >= need:
-                    run = 1
-                    for (_, _, a, _), (_, _, b, _) in zip(pairs[:-1], pairs[1:], strict=True):
-                        run = run + 1 if poses_close(a, b, max_t, max_r) else 1
-                    if run >= need:
-                        return pairs[-1]
+                # camera_info can arrive just after the first image of the same stamp.
+                run = 1 if pairs else 0
+                for (_, _, a, _), (_, _, b, _) in zip(pairs[:-1], pairs[1:], strict=False):
+                    run = run + 1 if poses_close(a, b, max_t, max_r) else 1
+                if run >= need and self._camera_info is not None:
+                    return pairs[-1]
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
+                    if pairs and self._camera_info is None:
+                        raise EpisodeError(f"no camera_info received on camera/camera_info within {timeout:.1f} s")
                     what = "camera standing still" if settle else "image with a matching camera pose"
                     raise EpisodeError(
                         f"no {what} on camera/image_raw + camera/pose within {timeout:.1f} s"
-                        + ("" if pairs else f" (images buffered: {len(self._images)}, poses: {len(self._poses)})")
+                        + (f" ({len(pairs)} image+pose pairs since, the last {run} still)" if pairs else
+                           f" (images buffered: {len(self._images)}, poses: {len(self._poses)})")
                     )
                 self._new_frame.wait(min(remaining, 0.1))
 
