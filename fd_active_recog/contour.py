@@ -86,9 +86,21 @@ def validate_image(image: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(out)
 
 
-def _distance_lut(colour: np.ndarray) -> np.ndarray:
-    """|value - colour| per channel as a lookup table: far faster than array arithmetic."""
-    return np.abs(np.arange(256)[:, None] - colour[None, :]).clip(0, 255).astype(np.uint8)
+def _distance_to(colour: np.ndarray):
+    """|x - colour| per channel, as a function of an image: absdiff against a same-sized image of
+    the colour, which OpenCV does an order of magnitude faster than against a scalar."""
+    value = np.clip(np.rint(colour), 0, 255).astype(np.uint8)
+    cache: dict[tuple, np.ndarray] = {}
+
+    def distance(x: np.ndarray) -> np.ndarray:
+        ref = cache.get(x.shape)
+        if ref is None:
+            ref = cache.setdefault(x.shape, np.empty(x.shape, np.uint8))
+            # Row by row: numpy broadcasts a whole row per copy, but a 3-vector only per pixel.
+            ref[:] = np.tile(value, x.shape[1]).reshape(x.shape[1:]) if x.ndim == 3 else value[0]
+        return cv2.absdiff(x, ref)
+
+    return distance
 
 
 def background_modes(border: np.ndarray, min_contrast: float, max_modes: int = 3) -> list[np.ndarray]:
@@ -112,19 +124,17 @@ def _score_function(img: np.ndarray, params: SegmentationParams):
     if params.method == "border":
         pix = img if img.ndim == 3 else img[:, :, None]
         border = np.concatenate([pix[0], pix[-1], pix[:, 0], pix[:, -1]])
-        luts = [lut.reshape(1, 256, -1) if img.ndim == 3 else lut[:, 0]
-                for lut in (_distance_lut(b) for b in background_modes(border, params.min_contrast))]
+        distances = [_distance_to(np.atleast_1d(b)) for b in background_modes(border, params.min_contrast)]
 
         def score(x: np.ndarray) -> np.ndarray:
             # Distance to the nearest background colour (the table, the void beyond it, ...).
             out = None
-            for lut in luts:
-                if x.ndim == 3:
-                    channels = cv2.split(cv2.LUT(x, lut))
-                    d = cv2.max(cv2.max(channels[0], channels[1]), channels[2])
-                else:
-                    d = cv2.LUT(x, lut)
-                out = d if out is None else cv2.min(out, d)
+            for distance in distances:
+                d = distance(x)
+                if d.ndim == 3:
+                    # Strided channel views: cheaper than cv2.split's three copies.
+                    d = np.maximum(np.maximum(d[..., 0], d[..., 1]), d[..., 2])
+                out = d if out is None else np.minimum(out, d)
             return out
 
         return score
@@ -137,7 +147,13 @@ def _score_function(img: np.ndarray, params: SegmentationParams):
     return grey_score
 
 
-def _threshold(score: np.ndarray, params: SegmentationParams) -> tuple[float, float]:
+def _border(img: np.ndarray) -> np.ndarray:
+    """The outermost rows and columns of an image as one (1, L[, C]) strip."""
+    strip = np.concatenate([img[0], img[-1], img[:, 0], img[:, -1]])
+    return strip[None]
+
+
+def _threshold(score: np.ndarray, border_score: np.ndarray, params: SegmentationParams) -> tuple[float, float]:
     """(edge, fill) thresholds. The edge threshold (Otsu, never below min_contrast) puts the
     outline at about half the contrast. The fill threshold is lower, bounded by the background's
     own spread on the border, so that the shaded side of an object still counts as object."""
@@ -148,21 +164,16 @@ def _threshold(score: np.ndarray, params: SegmentationParams) -> tuple[float, fl
     if params.method != "border":
         return otsu, otsu
     edge = max(params.min_contrast, otsu)
-    border = np.concatenate([score[0], score[-1], score[:, 0], score[:, -1]])
-    fill = max(params.min_contrast, min(edge, 4.0 * float(np.percentile(border, 99))))
+    b = border_score.ravel()
+    k = int(0.99 * (len(b) - 1))
+    fill = max(params.min_contrast, min(edge, 4.0 * float(np.partition(b, k)[k])))  # 99th percentile
     return edge, fill
 
 
 FILL_MARGIN = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
 
 
-def _mask(img: np.ndarray, score_fn, thresholds: tuple[float, float], params: SegmentationParams,
-          blur: bool) -> np.ndarray:
-    if blur and params.blur_sigma > 0:
-        # A 3x3 kernel is enough for sigma <= 1 and several times cheaper than the automatic size.
-        ksize = (3, 3) if params.blur_sigma <= 1.0 else (0, 0)
-        img = cv2.GaussianBlur(img, ksize, params.blur_sigma)
-    score = score_fn(img)
+def _mask(score: np.ndarray, thresholds: tuple[float, float], params: SegmentationParams) -> np.ndarray:
     edge, fill = thresholds
     _, mask = cv2.threshold(score, edge, 1, cv2.THRESH_BINARY)
     if fill < edge:
@@ -176,33 +187,50 @@ def _mask(img: np.ndarray, score_fn, thresholds: tuple[float, float], params: Se
     return mask
 
 
-def segment(image: np.ndarray, params: SegmentationParams = SegmentationParams()) -> np.ndarray:
-    """Binary object mask (H, W) uint8 of a uint8 grey or colour image.
+def _blur(img: np.ndarray, params: SegmentationParams) -> np.ndarray:
+    if params.blur_sigma <= 0:
+        return img
+    # A 3x3 kernel is enough for sigma <= 1 and several times cheaper than the automatic size.
+    ksize = (3, 3) if params.blur_sigma <= 1.0 else (0, 0)
+    return cv2.GaussianBlur(img, ksize, params.blur_sigma)
 
-    Coarse to fine: the background model, the threshold and the object's bounding box come
-    from a half-size image (area averaging filters it too); the mask is then made at full
-    resolution inside that box only, so the cost follows the object rather than the image.
+
+def segment_roi(image: np.ndarray, params: SegmentationParams = SegmentationParams()) -> tuple[np.ndarray, tuple]:
+    """Binary object mask (H, W) uint8 and the box (r0, r1, c0, c1) outside which it is empty.
+
+    Coarse to fine: the background model and the fill threshold come from a half-size image
+    (area averaging filters it as much as the blur filters the full one), Otsu's threshold and
+    the object's bounding box from a quarter-size one; the mask is then made at full resolution
+    inside that box only, so the cost follows the object rather than the image.
     """
     img = validate_image(image)
     h, w = img.shape[:2]
-    if min(h, w) < 128:
+    if min(h, w) < 256:
         score_fn = _score_function(img, params)
-        blurred = cv2.GaussianBlur(img, (3, 3), params.blur_sigma) if params.blur_sigma > 0 else img
-        return _mask(img, score_fn, _threshold(score_fn(blurred), params), params, blur=True)
-    small = cv2.resize(img, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
-    score_fn = _score_function(small, params)
-    threshold = _threshold(score_fn(small), params)
-    coarse = _mask(small, score_fn, threshold, params, blur=False)
-    rows = np.flatnonzero(coarse.any(axis=1))
+        score = score_fn(_blur(img, params))
+        return _mask(score, _threshold(score, _border(score), params), params), (0, h, 0, w)
+    half = cv2.resize(img, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+    quarter = cv2.resize(half, (w // 4, h // 4), interpolation=cv2.INTER_AREA)
+    score_fn = _score_function(half, params)
+    quarter_score = score_fn(quarter)
+    threshold = _threshold(quarter_score, score_fn(_border(half)), params)
+    # The box only bounds the fine pass: a plain low threshold errs on the large side, which
+    # costs time but never clips a thin part the opening would have removed.
+    _, coarse = cv2.threshold(quarter_score, min(threshold), 1, cv2.THRESH_BINARY)
+    x, y, bw, bh = cv2.boundingRect(coarse)
     mask = np.zeros((h, w), np.uint8)
-    if len(rows) == 0:
-        return mask
-    cols = np.flatnonzero(coarse.any(axis=0))
-    pad = 4 + params.open_radius
-    r0, r1 = max(2 * rows[0] - pad, 0), min(2 * rows[-1] + 2 + pad, h)
-    c0, c1 = max(2 * cols[0] - pad, 0), min(2 * cols[-1] + 2 + pad, w)
-    mask[r0:r1, c0:c1] = _mask(img[r0:r1, c0:c1], score_fn, threshold, params, blur=True)
-    return mask
+    if bw == 0 or bh == 0:
+        return mask, (0, 0, 0, 0)
+    pad = 6 + params.open_radius
+    r0, r1 = max(4 * y - pad, 0), min(4 * (y + bh) + pad, h)
+    c0, c1 = max(4 * x - pad, 0), min(4 * (x + bw) + pad, w)
+    mask[r0:r1, c0:c1] = _mask(score_fn(_blur(img[r0:r1, c0:c1], params)), threshold, params)
+    return mask, (int(r0), int(r1), int(c0), int(c1))
+
+
+def segment(image: np.ndarray, params: SegmentationParams = SegmentationParams()) -> np.ndarray:
+    """Binary object mask (H, W) uint8 of a uint8 grey or colour image."""
+    return segment_roi(image, params)[0]
 
 
 def resample_closed(points: np.ndarray, n: int = DEFAULT_SAMPLES) -> np.ndarray:
@@ -237,10 +265,17 @@ def outward_offset(polygon: np.ndarray, distance: float = 0.5) -> np.ndarray:
 
 
 def contour_from_mask(
-    mask: np.ndarray, n: int = DEFAULT_SAMPLES, min_area_px: float = 0.0, border_margin_px: int = 1
+    mask: np.ndarray, n: int = DEFAULT_SAMPLES, min_area_px: float = 0.0, border_margin_px: int = 1,
+    roi: tuple | None = None,
 ) -> ContourResult:
-    """Largest outer contour of a binary mask, resampled to n points."""
-    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    """Largest outer contour of a binary mask, resampled to n points; `roi` (r0, r1, c0, c1) is a
+    box known to hold all of the mask, searched alone."""
+    mask = mask.astype(np.uint8, copy=False)
+    r0, r1, c0, c1 = roi if roi is not None else (0, mask.shape[0], 0, mask.shape[1])
+    if r1 <= r0 or c1 <= c0:
+        return ContourResult(None, no_object=True, mask=mask)
+    contours, _ = cv2.findContours(np.ascontiguousarray(mask[r0:r1, c0:c1]), cv2.RETR_EXTERNAL,
+                                   cv2.CHAIN_APPROX_NONE, offset=(int(c0), int(r0)))
     if not contours:
         return ContourResult(None, no_object=True, mask=mask)
     h, w = mask.shape[:2]
@@ -275,4 +310,5 @@ def extract_contour(
     image: np.ndarray, n: int = DEFAULT_SAMPLES, params: SegmentationParams = SegmentationParams()
 ) -> ContourResult:
     """Filter, segment, take the object's outer contour and resample it (step A.2.1)."""
-    return contour_from_mask(segment(image, params), n, params.min_area_px, params.border_margin_px)
+    mask, roi = segment_roi(image, params)
+    return contour_from_mask(mask, n, params.min_area_px, params.border_margin_px, roi)

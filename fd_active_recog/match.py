@@ -28,10 +28,11 @@ def identify(scene_moduli: np.ndarray, unit_moduli: np.ndarray) -> tuple[np.ndar
 
 
 def _correlation(Zh: np.ndarray, S: np.ndarray, k_index: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """A = conj(S_r) Zh on the kept frequencies, and P_r(delta)^* Zh for every integer shift."""
+    """B = conj(S_r) Zh on the kept frequencies, and P_r(delta)^* Zh for every integer shift."""
+    B = np.conj(S) * Zh
     A = np.zeros((len(S), n), dtype=np.complex128)
-    A[:, k_index] = np.conj(S) * Zh
-    return A, n * np.fft.ifft(A, axis=1)
+    A[:, k_index] = B
+    return B, n * np.fft.ifft(A, axis=1)
 
 
 def _peak(values: np.ndarray) -> np.ndarray:
@@ -45,11 +46,20 @@ def _peak(values: np.ndarray) -> np.ndarray:
     return best + np.clip(frac, -0.5, 0.5)
 
 
-def _correlation_at(A: np.ndarray, k_index: np.ndarray, delta: np.ndarray, n: int) -> np.ndarray:
-    """P_r(delta)^* Zh at fractional shifts, summed directly."""
+def _correlation_at(B: np.ndarray, k_index: np.ndarray, delta: np.ndarray, n: int) -> np.ndarray:
+    """P_r(delta)^* Zh at fractional shifts, summed directly from B = conj(S_r) Zh."""
     # Fractional shifts need signed frequencies: N-k is frequency -k, not N-k.
     k_signed = np.where(k_index > n // 2, k_index - n, k_index)
-    return np.sum(A[:, k_index] * np.exp(2j * np.pi * np.outer(delta, k_signed) / n), axis=1)
+    k_abs = np.abs(k_signed)
+    # w^k by repeated multiplication: a running product is several times cheaper than exp per
+    # term, and |w| = 1 makes w^-k the conjugate of w^k.
+    w = np.exp(2j * np.pi * np.asarray(delta, dtype=np.float64) / n)
+    powers = np.ones((len(w), int(k_abs.max()) + 1), dtype=np.complex128)
+    powers[:, 1:] = w[:, None]
+    np.cumprod(powers, axis=1, out=powers)
+    terms = powers[:, k_abs]
+    np.conjugate(terms, out=terms, where=(k_signed < 0)[None, :])
+    return np.einsum("ij,ij->i", B, terms)
 
 
 def pose_search(
@@ -64,9 +74,9 @@ def pose_search(
     S = np.atleast_2d(S).astype(np.complex128)
     energy_S = np.sum(np.abs(S) ** 2, axis=1)
     energy_Z = float(np.sum(np.abs(Zh) ** 2))
-    A, corr = _correlation(Zh, S, k_index, n)
+    B, corr = _correlation(Zh, S, k_index, n)
     delta = _peak(np.abs(corr) ** 2)
-    c = _correlation_at(A, k_index, delta, n)
+    c = _correlation_at(B, k_index, delta, n)
     q = c / energy_S
     f = np.clip(1.0 - np.abs(c) ** 2 / (energy_S * energy_Z), 0.0, None)
     return delta, q, f
@@ -83,10 +93,10 @@ def constrained_fit(
     S = np.atleast_2d(S).astype(np.complex128)
     energy_S = np.sum(np.abs(S) ** 2, axis=1)
     energy_Z = float(np.sum(np.abs(Zh) ** 2))
-    A, corr = _correlation(Zh, S, k_index, n)
+    B, corr = _correlation(Zh, S, k_index, n)
     turn = np.exp(-1j * np.asarray(phi))[:, None]
     delta = _peak((turn * corr).real)
-    c = (turn[:, 0] * _correlation_at(A, k_index, delta, n)).real
+    c = (turn[:, 0] * _correlation_at(B, k_index, delta, n)).real
     c = np.maximum(c, 0.0)
     return delta, c / energy_S, np.clip(1.0 - c**2 / (energy_S * energy_Z), 0.0, None)
 

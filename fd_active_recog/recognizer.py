@@ -253,12 +253,9 @@ class SingleViewRecognizer:
         centre_out = scene.Z[0] / db.n_samples - q_out * db.centroid[rows_out]
         if p.refine:
             # The best view of each of the leading objects is blended with its neighbours.
-            obj_out = obj[order]
-            _, first = np.unique(obj_out, return_index=True)
-            for j in np.sort(first)[: p.refine_objects]:
-                R_vcam_obj[j], lam_out[j], centre_out[j] = self._refine(
-                    int(rows_out[j]), Zh, scene, R_vcam_obj[j], float(f[order[j]]), lam_out[j], centre_out[j]
-                )
+            _, first = np.unique(obj[order], return_index=True)
+            self._refine(np.sort(first)[: p.refine_objects], rows_out, f[order], Zh, scene, R_vcam_obj, lam_out,
+                         centre_out)
         T = self._poses(scene.R_cam_vcam, R_vcam_obj, lam_out, centre_out, obj[order])
         candidates = [
             Candidate(
@@ -303,44 +300,53 @@ class SingleViewRecognizer:
 
     def _refine(
         self,
-        row: int,
+        picks: np.ndarray,
+        rows: np.ndarray,
+        f0: np.ndarray,
         Zh: np.ndarray,
         scene: SceneContour,
-        R0: np.ndarray,
-        f0: float,
-        lam0: float,
-        centre0: complex,
-    ) -> tuple[np.ndarray, float, complex]:
-        """Blend the pose of a view with its view-sphere neighbours, weighted by fit.
+        R: np.ndarray,
+        lam: np.ndarray,
+        centre: np.ndarray,
+    ) -> None:
+        """Blend the poses of candidates `picks` with their view-sphere neighbours, in place.
 
         Each neighbouring database view gives its own pose estimate; their likelihood-weighted
         rotation mean interpolates between the discrete viewpoints. Neighbours whose pose lands
-        far away (symmetric objects choosing another start point) are left out.
+        far away (symmetric objects choosing another start point) are left out. One pose search
+        covers the neighbours of every pick.
         """
         db = self.db
-        o = int(db.view_object[row])
-        nb = db.neighbours[db.view_index[row]]
-        nb_rows = db.lookup[o, nb[nb >= 0]]
-        nb_rows = nb_rows[nb_rows >= 0]
-        if len(nb_rows) == 0:
-            return R0, lam0, centre0
-        _, q, f = pose_search(Zh, db.S[nb_rows], self.k_index, db.n_samples)
-        R_nb = rot_z(np.angle(q)) @ self.R_dbcam_obj[db.view_index[nb_rows]]
-        cos = (np.einsum("ij,nij->n", R0, R_nb) - 1.0) / 2.0
-        close = cos > np.cos(np.radians(self.params.refine_max_angle_deg))
-        if not close.any():
-            return R0, lam0, centre0
-        Rs = np.concatenate([R0[None], R_nb[close]])
-        fs = np.concatenate([[f0], f[close]])
-        lams = np.concatenate([[lam0], np.abs(q[close])])
-        cents = np.concatenate(
-            [[centre0], scene.Z[0] / db.n_samples - q[close] * db.centroid[nb_rows[close]]]
-        )
-        # Inverse-residual weights: a neighbour that fits as well as the best counts as much.
-        w = 1.0 / np.maximum(fs, 1e-9)
-        w = np.where(fs <= 2.0 * f0 + 1e-6, w, 0.0)
-        w /= w.sum()
-        return chordal_mean(Rs, w), float(w @ lams), complex(w @ cents)
+        groups = []
+        for j in picks:
+            o = int(db.view_object[rows[j]])
+            nb = db.neighbours[db.view_index[rows[j]]]
+            nb_rows = db.lookup[o, nb[nb >= 0]]
+            groups.append(nb_rows[nb_rows >= 0])
+        all_rows = np.concatenate(groups) if groups else np.zeros(0, np.int64)
+        if len(all_rows) == 0:
+            return
+        _, q_all, f_all = pose_search(Zh, db.S[all_rows], self.k_index, db.n_samples)
+        R_all = rot_z(np.angle(q_all)) @ self.R_dbcam_obj[db.view_index[all_rows]]
+        cent_all = scene.Z[0] / db.n_samples - q_all * db.centroid[all_rows]
+        start = 0
+        for j, nb_rows in zip(picks, groups, strict=True):
+            sl = slice(start, start + len(nb_rows))
+            start += len(nb_rows)
+            R_nb, f, q = R_all[sl], f_all[sl], q_all[sl]
+            cos = (np.einsum("ij,nij->n", R[j], R_nb) - 1.0) / 2.0
+            close = cos > np.cos(np.radians(self.params.refine_max_angle_deg))
+            if not close.any():
+                continue
+            Rs = np.concatenate([R[j][None], R_nb[close]])
+            fs = np.concatenate([[f0[j]], f[close]])
+            lams = np.concatenate([[lam[j]], np.abs(q[close])])
+            cents = np.concatenate([[centre[j]], cent_all[sl][close]])
+            # Inverse-residual weights: a neighbour that fits as well as the best counts as much.
+            w = 1.0 / np.maximum(fs, 1e-9)
+            w = np.where(fs <= 2.0 * f0[j] + 1e-6, w, 0.0)
+            w /= w.sum()
+            R[j], lam[j], centre[j] = chordal_mean(Rs, w), float(w @ lams), complex(w @ cents)
 
     def _poses(
         self, R_cam_vcam: np.ndarray, R_vcam_obj: np.ndarray, lam: np.ndarray, centre: np.ndarray, obj: np.ndarray
