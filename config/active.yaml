@@ -2,12 +2,14 @@
 # hypothesis costs, next-best-view planning and reachability. These are the defaults.
 active:
   max_views: 6
+  min_views: 2                # confirm a settled answer from a second view (one silhouette leaves depth loose)
   confidence_margin: 6.0      # stop when the best class leads the next by this much cost
   planner:
     tie_tolerance: 0.1        # energies within 10 % of the best: take the shortest move
     min_separation_deg: 5.0   # never revisit a viewpoint closer than this
     max_pairs_hypotheses: 12
-    min_energy: 3.0e-5        # pairs never separated by more from a reachable view are ignored
+    min_energy: 1.0e-4        # pairs never separated by more from a reachable view are ignored
+    confirm_angle_deg: 60.0   # the confirming view: this far from the last one
   hypotheses:
     sigma_f: 0.01             # fine residual worth one unit of cost
     sigma_scale: 0.08         # relative scale misfit worth one unit

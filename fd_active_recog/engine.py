@@ -34,6 +34,7 @@ class ActiveParams:
     """Stop rules and the pieces of an episode."""
 
     max_views: int = 6
+    min_views: int = 2  # a settled answer is confirmed from another view first (max_views still rules)
     confidence_margin: float = 6.0  # best class ahead of the next by this much cost: stop
     planner: PlannerParams = field(default_factory=PlannerParams)
     hypotheses: HypothesisParams = field(default_factory=HypothesisParams)
@@ -45,6 +46,8 @@ class ActiveParams:
     def __post_init__(self) -> None:
         if self.max_views < 1:
             raise ConfigError(f"max_views must be >= 1, got {self.max_views}")
+        if self.min_views < 1:
+            raise ConfigError(f"min_views must be >= 1, got {self.min_views}")
         if self.confidence_margin <= 0:
             raise ConfigError("confidence_margin must be positive")
 
@@ -225,6 +228,17 @@ class Engine:
             self.reachability.mark_unreachable(self.requested)
 
     def _decide(self, classes: list, views: int, T_world_cam: np.ndarray) -> tuple[str | None, Plan | None]:
+        stop, plan = self._stop_or_plan(classes, views, T_world_cam)
+        settled = stop in ("single_hypothesis", "confidence_margin", "indistinguishable")
+        if settled and views < min(self.params.min_views, self.params.max_views):
+            # The identity is settled, but one silhouette fixes depth only through its scale.
+            current = T_world_cam[:3, 3] - classes[0][0].centre_world
+            confirm = self.planner.confirm(self.visited, current / np.linalg.norm(current))
+            if confirm.direction is not None:
+                return None, confirm
+        return stop, plan
+
+    def _stop_or_plan(self, classes: list, views: int, T_world_cam: np.ndarray) -> tuple[str | None, Plan | None]:
         p = self.params
         if not classes:
             return ("no_object" if views >= p.max_views or self.centre_estimate() is None else None), None

@@ -211,8 +211,13 @@ class HypothesisTracker:
     # -- bookkeeping ------------------------------------------------------------------------
     def from_candidates(self, candidates: list[Candidate], T_world_cam: np.ndarray, born: int) -> list[Hypothesis]:
         """World hypotheses from single-view candidates (their own-frame poses in the camera)."""
+        # Each object's best candidate first: many equally good views of one object (any view
+        # of a sphere) must not crowd out a rival object that the next view could confirm.
+        seen: set[int] = set()
+        leaders = [c for c in candidates if not (c.object_index in seen or seen.add(c.object_index))]
+        rest = [c for c in candidates if all(c is not lead for lead in leaders)]
         out = []
-        for c in candidates[: self.params.new_per_view]:
+        for c in (leaders + rest)[: self.params.new_per_view]:
             T_world_obj = T_world_cam @ c.T_cam_obj
             R = T_world_obj[:3, :3]
             centre = T_world_obj[:3, 3] + R @ self.centres[c.object_index]

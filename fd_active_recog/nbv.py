@@ -146,7 +146,8 @@ class PlannerParams:
     tie_tolerance: float = 0.1  # energies within this fraction of the best count as equal
     min_separation_deg: float = 5.0  # never revisit a viewpoint this close to one already used
     max_pairs_hypotheses: int = 12  # only the best hypotheses' classes enter (16)-(17)
-    min_energy: float = 3e-5  # pairs never separated by more than this from a reachable view are ignored
+    min_energy: float = 1e-4  # pairs never separated by more than this from a reachable view are ignored
+    confirm_angle_deg: float = 60.0  # a confirming view (see ActiveParams.min_views) this far from the last
 
 
 class Planner:
@@ -209,6 +210,27 @@ class Planner:
         energy = float(energies[pick])
         ms = (time.perf_counter() - t0) * 1e3
         return Plan(self.directions[pick].copy(), energy, energies, len(cand), ms, separable_pairs=separable)
+
+    def confirm(self, visited: list[np.ndarray], current: np.ndarray) -> Plan:
+        """A view that checks a settled answer from elsewhere (one silhouette leaves depth loose).
+
+        `nbv` takes the reachable view nearest `confirm_angle_deg` from the current one, whose
+        baseline turns the first view's depth error into an offset the silhouette shows; the
+        baselines choose as they always do.
+        """
+        t0 = time.perf_counter()
+        cand = self.candidates(visited)
+        if len(cand) == 0:
+            return Plan(None, None, None, 0, (time.perf_counter() - t0) * 1e3, "no_reachable_view")
+        if self.kind == "random":
+            pick = int(self.rng.choice(cand))
+        elif self.kind == "fixed":
+            seen = np.stack(visited) if visited else current[None]
+            pick = int(cand[np.argmin((self.directions[cand] @ seen.T).max(axis=1))])
+        else:
+            angle = np.degrees(np.arccos(np.clip(self.directions[cand] @ current, -1.0, 1.0)))
+            pick = int(cand[np.argmin(np.abs(angle - self.params.confirm_angle_deg))])
+        return Plan(self.directions[pick].copy(), None, None, len(cand), (time.perf_counter() - t0) * 1e3)
 
     def view_energy(
         self, tracker: HypothesisTracker, hyps: list[Hypothesis], directions: np.ndarray, min_energy: float = 0.0

@@ -13,7 +13,7 @@ from fd_active_recog.errors import ConfigError
 from fd_active_recog.geometry import look_at_rotation, make_transform, rotation_between
 from fd_active_recog.hypotheses import Hypothesis, HypothesisTracker, pair_energy
 from fd_active_recog.models import load_mesh_model, model_from_entry, resolve_mesh_path
-from fd_active_recog.nbv import Planner, Reachability, align_sphere, alignment_rotation, camera_pose
+from fd_active_recog.nbv import Planner, PlannerParams, Reachability, align_sphere, alignment_rotation, camera_pose
 from fd_active_recog.viewsphere import view_sphere_for_count
 
 
@@ -172,8 +172,32 @@ def test_stop_rule_max_views(active_db, active_models, camera):
 
 
 def test_stop_rule_single_hypothesis(active_db, active_models, camera):
-    _, out = run(active_db, active_models, camera, "bunny", np.array([0.5, 0.5, 0.7]))
+    _, out = run(active_db, active_models, camera, "bunny", np.array([1.0, 0.0, 0.3]), min_views=1)
     assert out.result.object == "bunny" and out.result.stop_reason in ("single_hypothesis", "confidence_margin")
+
+
+def test_a_settled_first_view_is_confirmed_from_a_second(active_db, active_models, camera):
+    start = np.array([0.5, 0.5, 0.7])  # the cylinder from the side: settled by the first view
+    _, once = run(active_db, active_models, camera, "cylinder", start, min_views=1)
+    assert once.result.views == 1 and once.result.stop_reason == "single_hypothesis"
+    _, out = run(active_db, active_models, camera, "cylinder", start)
+    assert out.result.views == 2 and out.result.object == "cylinder"
+    assert out.result.steps[0].plan.energy is None  # a confirming view, not one planned from energies
+    first, second = (s.T_world_cam[:3, 3] / np.linalg.norm(s.T_world_cam[:3, 3]) for s in out.result.steps[:2])
+    assert abs(np.degrees(np.arccos(first @ second)) - PlannerParams().confirm_angle_deg) < 10
+
+
+def test_the_confirming_view_is_reachable_and_at_the_set_angle():
+    sphere = view_sphere_for_count(320)
+    reach = Reachability(elevation_min_deg=10, elevation_max_deg=85)
+    current = np.array([0.0, 0.6, 0.8])
+    for kind in Planner.KINDS:
+        plan = Planner(kind, sphere, reach).confirm([current], current)
+        assert reach.mask(plan.direction[None])[0]
+    d = Planner("nbv", sphere, reach, PlannerParams(confirm_angle_deg=40.0)).confirm([current], current).direction
+    assert abs(np.degrees(np.arccos(d @ current)) - 40.0) < 8
+    nowhere = Planner("nbv", sphere, Reachability(table=(tuple(current),), table_tolerance_deg=3.0))
+    assert nowhere.confirm([current], current).reason == "no_reachable_view"
 
 
 def test_stop_rule_indistinguishable(active_db, active_models, camera):
@@ -217,6 +241,8 @@ def test_an_arm_that_stops_short_teaches_reachability(active_db, active_models, 
 def test_bad_configurations():
     with pytest.raises(ConfigError):
         ActiveParams(max_views=0)
+    with pytest.raises(ConfigError, match="min_views"):
+        ActiveParams(min_views=0)
     with pytest.raises(ConfigError):
         Reachability(elevation_min_deg=50, elevation_max_deg=10)
     with pytest.raises(ConfigError):
