@@ -164,10 +164,11 @@ def test_outputs_are_published(ros, world):
     from std_msgs.msg import String
     from visualization_msgs.msg import MarkerArray
 
-    from fd_active_recog.ros.qos import COMMAND, SENSOR
+    from fd_active_recog.ros.qos import COMMAND
 
     got = {"debug": [], "pose": [], "steps": [], "markers": []}
-    ros.node.create_subscription(Image, "/recognizer/debug_image", lambda m: got["debug"].append(m), SENSOR)
+    # Reliable, as published: a best-effort reader loses large images on a loaded machine.
+    ros.node.create_subscription(Image, "/recognizer/debug_image", lambda m: got["debug"].append(m), COMMAND)
     ros.node.create_subscription(PoseStamped, "/recognizer/object_pose", lambda m: got["pose"].append(m), COMMAND)
     ros.node.create_subscription(String, "/recognizer/steps", lambda m: got["steps"].append(m), COMMAND)
     ros.node.create_subscription(MarkerArray, "/recognizer/hypotheses", lambda m: got["markers"].append(m), COMMAND)
@@ -175,12 +176,12 @@ def test_outputs_are_published(ros, world):
     recognizer(ros, world)
     time.sleep(1.0)  # let the subscriptions be discovered before the episode
     ok, doc = ros.trigger()
-    deadline = time.monotonic() + 3
+    deadline = time.monotonic() + 10  # a loaded machine delivers late, not never
     import rclpy
 
     executor = rclpy.executors.SingleThreadedExecutor(context=ros.context)
     executor.add_node(ros.node)
-    while time.monotonic() < deadline and not (got["pose"] and got["debug"]):
+    while time.monotonic() < deadline and not all(got.values()):
         executor.spin_once(timeout_sec=0.1)
     executor.remove_node(ros.node)
     assert got["steps"] and got["markers"] and got["pose"] and got["debug"], {k: len(v) for k, v in got.items()}
