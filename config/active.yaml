@@ -22,6 +22,7 @@ active:
     equivalence_energy: 1.2e-6
     new_per_view: 8
     fuse_max_angle_deg: 15.0
+    depth_sigma_ratio: 10.0   # a view places the centre this many times worse along its ray than across
     pose_class_deg: 25.0
   recognizer:                 # single-view settings used inside episodes (see recognizer.yaml)
     fine_ratio: 6.0

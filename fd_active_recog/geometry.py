@@ -37,6 +37,15 @@ def rot_z(phi: np.ndarray | float) -> np.ndarray:
 
 def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Smallest rotation taking unit vector(s) `a` onto `b` (Rodrigues), shapes (3,) or (n, 3)."""
+    if np.ndim(a) == 1 and np.ndim(b) == 1:
+        # One pair (the common case per image): R = I + [v]x + [v]x^2 / (1 + cos), no trigonometry.
+        a1 = np.asarray(a, dtype=float) / np.linalg.norm(a)
+        b1 = np.asarray(b, dtype=float) / np.linalg.norm(b)
+        c = float(a1 @ b1)
+        if c > -0.999:
+            x, y, z = np.cross(a1, b1)
+            K = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+            return np.eye(3) + K + (K @ K) / (1.0 + c)
     a2 = np.atleast_2d(np.asarray(a, dtype=float))
     b2 = np.atleast_2d(np.asarray(b, dtype=float))
     a2 = a2 / np.linalg.norm(a2, axis=1, keepdims=True)

@@ -40,11 +40,14 @@ class HypothesisParams:
     equivalence_energy: float = 1.2e-6
     new_per_view: int = 8  # fresh single-view candidates considered at each view
     fuse_max_angle_deg: float = 15.0  # a view's pose estimate is fused when this close to the hypothesis
+    depth_sigma_ratio: float = 10.0  # one view's centre error along its ray over that across it
     pose_class_deg: float = 25.0  # poses of one object closer than this (centres within 3 cm) are one class
 
     def __post_init__(self) -> None:
         if min(self.sigma_f, self.sigma_scale, self.sigma_position_deg) <= 0:
             raise ConfigError("hypothesis sigmas must be positive")
+        if self.depth_sigma_ratio < 1:
+            raise ConfigError(f"depth_sigma_ratio must be >= 1, got {self.depth_sigma_ratio}")
         if self.prune_margin <= 0 or self.max_hypotheses < 1:
             raise ConfigError("prune_margin must be positive and max_hypotheses >= 1")
 
@@ -70,15 +73,30 @@ class Hypothesis:
     born: int = 0
     members: int = 1  # equivalent hypotheses merged into this one
     estimates: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)  # per-view (R, centre)
+    # Per-view (centre, unit viewing ray): a view fixes the centre across its ray far better than
+    # along it, where only the silhouette's scale speaks.
+    centre_estimates: list[tuple[np.ndarray, np.ndarray | None]] = field(default_factory=list)
 
     def fuse(self, R: np.ndarray, centre: np.ndarray) -> None:
-        """Add one view's pose estimate; the pose becomes the mean over all estimates."""
+        """Add one view's pose estimate; the rotation becomes the mean over all estimates."""
         if not self.estimates:
             self.estimates.append((self.R_world_obj, self.centre_world))
         self.estimates.append((R, centre))
         Rs = np.stack([e[0] for e in self.estimates])
         self.R_world_obj = chordal_mean(Rs, np.full(len(Rs), 1.0 / len(Rs)))
-        self.centre_world = np.mean([e[1] for e in self.estimates], axis=0)
+
+    def fuse_centre(self, centre: np.ndarray, ray: np.ndarray, depth_sigma_ratio: float) -> None:
+        """Add one view's centre estimate and triangulate: each view weighs its depth direction
+        `depth_sigma_ratio`^2 times less than the directions across its ray."""
+        if not self.centre_estimates:
+            self.centre_estimates.append((self.centre_world, None))
+        self.centre_estimates.append((np.asarray(centre, float), np.asarray(ray, float)))
+        info, rhs = np.zeros((3, 3)), np.zeros(3)
+        for c, u in self.centre_estimates:
+            W = np.eye(3) if u is None else np.eye(3) - (1.0 - depth_sigma_ratio**-2) * np.outer(u, u)
+            info += W
+            rhs += W @ c
+        self.centre_world = np.linalg.solve(info, rhs)
 
     @property
     def cost(self) -> float:
@@ -221,7 +239,9 @@ class HypothesisTracker:
             T_world_obj = T_world_cam @ c.T_cam_obj
             R = T_world_obj[:3, :3]
             centre = T_world_obj[:3, 3] + R @ self.centres[c.object_index]
-            out.append(Hypothesis(c.object_index, c.object, R, centre, born=born))
+            ray = centre - T_world_cam[:3, 3]
+            out.append(Hypothesis(c.object_index, c.object, R, centre, born=born,
+                                  centre_estimates=[(centre, ray / np.linalg.norm(ray))]))
         return out
 
     def add_view(self, obs: Observation, candidates: list[Candidate]) -> None:
@@ -231,11 +251,14 @@ class HypothesisTracker:
         for h, cost in zip(self.hypotheses, self.score(self.hypotheses, obs), strict=True):
             h.costs.append(float(cost))
         # Fuse each hypothesis' pose with this view's estimate when they agree (a symmetric
-        # object may be fitted at a symmetric copy: that estimate is not fused).
+        # object may be fitted at a symmetric copy, whose centre the database view's centroid
+        # places differently: that estimate is not fused).
         cos_limit = np.cos(np.radians(self.params.fuse_max_angle_deg))
+        cam = obs.T_world_cam[:3, 3]
         for h, (R, c) in zip(self.hypotheses, self.estimate(self.hypotheses, obs), strict=True):
             if (np.trace(h.R_world_obj.T @ R) - 1) / 2 > cos_limit and np.linalg.norm(c - h.centre_world) < 0.03:
                 h.fuse(R, c)
+                h.fuse_centre(c, (c - cam) / np.linalg.norm(c - cam), self.params.depth_sigma_ratio)
         fresh = [h for h in self.from_candidates(candidates, obs.T_world_cam, k) if not self._duplicate(h)]
         if fresh:
             per_view = np.stack([self.score(fresh, o) for o in self.observations])  # (views, new)

@@ -11,7 +11,7 @@ from fd_active_recog.engine import ActiveParams, Engine
 from fd_active_recog.episodes import Truth, VirtualCamera, run_episode
 from fd_active_recog.errors import ConfigError
 from fd_active_recog.geometry import look_at_rotation, make_transform, rotation_between
-from fd_active_recog.hypotheses import Hypothesis, HypothesisTracker, pair_energy
+from fd_active_recog.hypotheses import Hypothesis, HypothesisParams, HypothesisTracker, pair_energy
 from fd_active_recog.models import load_mesh_model, model_from_entry, resolve_mesh_path
 from fd_active_recog.nbv import Planner, PlannerParams, Reachability, align_sphere, alignment_rotation, camera_pose
 from fd_active_recog.viewsphere import view_sphere_for_count
@@ -333,3 +333,13 @@ def test_hypothesis_rotation_agrees_with_the_sphere_alignment(active_db, active_
     R1 = alignment_rotation(n_model, d, 0.0)
     np.testing.assert_allclose(R1 @ n_model, d, atol=1e-9)
     assert np.degrees(np.arccos(np.clip((h.R_world_obj @ n_model) @ d, -1, 1))) < 12
+
+
+def test_two_views_triangulate_the_centre_that_one_view_leaves_loose_in_depth():
+    h = Hypothesis(0, "x", np.eye(3), np.array([0.0, 0.0, 0.01]),
+                   centre_estimates=[(np.array([0.0, 0.0, 0.01]), np.array([0.0, 0.0, 1.0]))])
+    # The second camera looks along x: it misplaces the centre by 1 cm along its own ray only.
+    h.fuse_centre(np.array([0.01, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]), depth_sigma_ratio=10.0)
+    np.testing.assert_allclose(h.centre_world, 0.0, atol=2e-4)
+    with pytest.raises(ConfigError, match="depth_sigma_ratio"):
+        HypothesisParams(depth_sigma_ratio=0.5)
