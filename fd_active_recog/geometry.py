@@ -74,6 +74,28 @@ def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return R[0] if np.ndim(a) == 1 and np.ndim(b) == 1 else R
 
 
+def rotations_from_z(rays: np.ndarray) -> np.ndarray:
+    """rotation_between(z, r) for many unit rays r (n, 3) at once: the optical axis turned onto each.
+
+    With a = z the cross product is (-r_y, r_x, 0) and R = I + K + K^2 / (1 + r_z); rays must not
+    point backwards (r_z > -1), which holds for anything a camera sees.
+    """
+    r = np.asarray(rays, dtype=float)
+    x, y, z = r[:, 0], r[:, 1], r[:, 2]
+    k = 1.0 / (1.0 + z)
+    R = np.empty((len(r), 3, 3))
+    R[:, 0, 0] = 1.0 - x * x * k
+    R[:, 0, 1] = -x * y * k
+    R[:, 0, 2] = x
+    R[:, 1, 0] = -x * y * k
+    R[:, 1, 1] = 1.0 - y * y * k
+    R[:, 1, 2] = y
+    R[:, 2, 0] = -x
+    R[:, 2, 1] = -y
+    R[:, 2, 2] = z
+    return R
+
+
 def make_transform(R: np.ndarray, t: np.ndarray) -> np.ndarray:
     """4x4 homogeneous transform from a rotation and a translation."""
     T = np.eye(4)

@@ -17,7 +17,7 @@ import numpy as np
 
 from .database import Database
 from .errors import ConfigError
-from .geometry import invert_transform, make_transform, rot_z, rotation_between
+from .geometry import invert_transform, make_transform, rot_z, rotation_between, rotations_from_z
 from .match import constrained_fit, pose_search
 from .recognizer import Candidate, SceneContour, chordal_mean
 
@@ -165,7 +165,10 @@ class HypothesisTracker:
         rows = np.where(views >= 0, db.lookup[obj[:, None], np.maximum(views, 0)], -1)
         # Predicted rotation of the model in a camera aimed at the predicted centre.
         p_cam = c @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
-        R_cam_lcam = rotation_between(np.array([[0.0, 0.0, 1.0]]), p_cam / np.linalg.norm(p_cam, axis=1)[:, None])
+        rays = p_cam / np.linalg.norm(p_cam, axis=1)[:, None]
+        # A centre behind the camera (a hypothesis gone wild) needs the general formula.
+        R_cam_lcam = rotations_from_z(rays) if (rays[:, 2] > -0.9).all() else rotation_between(
+            np.array([[0.0, 0.0, 1.0]]), rays)
         R_lcam_obj = np.einsum("hji,jk,hkl->hil", R_cam_lcam, T_cam_world[:3, :3], R)
         phi = twist(R_lcam_obj[:, None] @ np.transpose(self.R_dbcam_obj[np.maximum(views, 0)], (0, 1, 3, 2)))
         valid = rows >= 0

@@ -12,7 +12,7 @@ from .contour import ContourResult, SegmentationParams, extract_contour, resampl
 from .database import Database
 from .descriptors import fourier_descriptors, modulus_features
 from .errors import ConfigError
-from .geometry import rot_z, rotation_angle_deg, rotation_between
+from .geometry import rot_z, rotation_angle_deg, rotation_between, rotations_from_z
 from .match import discriminate, identify, pose_search
 
 
@@ -359,7 +359,7 @@ class SingleViewRecognizer:
         depth = self.distance[obj] / lam
         rays = np.column_stack([centre.real, centre.imag, np.ones(len(centre))])
         rays /= np.linalg.norm(rays, axis=1, keepdims=True)
-        R_vcam_lcam = rotation_between(np.array([[0.0, 0.0, 1.0]]), rays)
+        R_vcam_lcam = rotations_from_z(rays)
         R = R_cam_vcam @ R_vcam_lcam @ R_vcam_obj
         t = (depth[:, None] * rays) @ R_cam_vcam.T
         T = np.tile(np.eye(4), (len(obj), 1, 1))
