@@ -38,6 +38,8 @@ def evaluate(db, images, symmetric, params: RecognizerParams, use_distance: bool
     top1 = recall = 0
     set_sizes, rot_err, inplane_err, scale_err, ious, view_angles = [], [], [], [], [], []
     stage_ms: dict[str, list[float]] = {}
+    by_name = {ti.model.name: ti.model for ti in images}
+    miss_ious: list[float] = []  # how well each wrong top-1 answer explains the true silhouette
     for ti in images:
         scene, m = ti.scene, ti.model
         r = rec.recognize(scene.image, CAMERA, ti.distance if use_distance else None)
@@ -46,6 +48,8 @@ def evaluate(db, images, symmetric, params: RecognizerParams, use_distance: bool
         objs = r.objects
         set_sizes.append(len(objs))
         top1 += bool(objs) and objs[0] == m.name
+        if objs and objs[0] != m.name and objs[0] in by_name:
+            miss_ious.append(reprojection_iou(by_name[objs[0]], r.candidates[0].T_cam_obj, scene.mask))
         cam_pos = -scene.T_cam_centred[:3, :3].T @ scene.T_cam_centred[:3, 3]
         view_angles.append(float(sphere.nearest(cam_pos)[1][0]))
         if m.name not in objs:
@@ -71,6 +75,10 @@ def evaluate(db, images, symmetric, params: RecognizerParams, use_distance: bool
         "iou_med": float(np.median(ious)),
         "iou_p10": float(np.percentile(ious, 10)),
         "view_angle_med_deg": float(np.median(view_angles)),
+        "misses": len(miss_ious),
+        # Misses whose wrong answer re-projects onto the true silhouette at IoU >= 0.95 (the
+        # true candidates' median is about 0.96): views where the two objects look alike.
+        "lookalike_misses": int(np.sum(np.array(miss_ious) >= 0.95)),
         "total_ms_med": med["total"],
         "total_ms_p95": float(np.percentile(stage_ms["total"], 95)),
         "stages_ms_med": {k: round(v, 3) for k, v in med.items()},
@@ -112,7 +120,8 @@ def main() -> None:
                 print(f"  {views} views chi {chi} clusters {clusters}: stages (median ms) {res['stages_ms_med']}")
     print("\n## Single view, default objects")
     print(table(rows, ["views", "chi", "clusters", "K", "top1", "recall", "set_median", "set_p95",
-                       "inplane_med_deg", "rot_med_deg", "scale_err_med", "iou_med", "iou_p10",
+                       "misses", "lookalike_misses", "inplane_med_deg", "rot_med_deg", "scale_err_med", "iou_med",
+                       "iou_p10",
                        "view_angle_med_deg", "total_ms_med", "total_ms_p95", "build_s_per_obj"]))
 
     no_refine = evaluate(get_database(config, 320, 0.05)[0], images, symmetric, RecognizerParams(refine=False))

@@ -108,7 +108,7 @@ class Result:
     T_world_obj: np.ndarray | None
     stop_reason: str | None
     steps: list[Step]
-    success: bool  # exactly one hypothesis class left
+    success: bool  # one class left, a clear margin, or only poses of one object no view separates
     refinement: dict | None = None  # silhouette IoU on the seen views before and after refinement
 
     @property
@@ -279,13 +279,19 @@ class Engine:
                                                          self.params.refine)
             refined = {"iou_before": round(before, 4), "iou_after": round(after, 4)}
         classes = self.tracker.classes(self.sphere.directions)
+        plausible = [c for c in classes if c[0].cost - classes[0][0].cost < self.params.confidence_margin]
+        # Poses of one object that no reachable view can tell apart leave the answer settled: the
+        # object is known, and so is its pose up to what the arm could ever check.
+        one_object = len({c[0].object for c in plausible}) == 1
+        settled = (len(classes) == 1 or self.stop_reason == "confidence_margin"
+                   or (self.stop_reason == "indistinguishable" and one_object))
         self._result = Result(
             best.object,
             best.cost / max(len(best.costs), 1),
             T_world_centred @ make_transform(np.eye(3), -centre),
             self.stop_reason,
             self.steps,
-            len(classes) == 1 or self.stop_reason == "confidence_margin",
+            settled,
             refined,
         )
         return self._result

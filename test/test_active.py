@@ -205,6 +205,8 @@ def test_stop_rule_indistinguishable(active_db, active_models, camera):
     _, out = run(active_db, active_models, camera, "big_sphere", np.array([0.5, 0.5, 0.7]))
     assert out.result.stop_reason in ("indistinguishable", "single_hypothesis")
     assert out.result.object in ("sphere", "big_sphere")
+    if out.result.stop_reason == "indistinguishable":  # two objects left: not a settled answer
+        assert not out.result.success
 
 
 def test_stop_rule_no_reachable_view(active_db, active_models, camera):
@@ -343,3 +345,20 @@ def test_two_views_triangulate_the_centre_that_one_view_leaves_loose_in_depth():
     np.testing.assert_allclose(h.centre_world, 0.0, atol=2e-4)
     with pytest.raises(ConfigError, match="depth_sigma_ratio"):
         HypothesisParams(depth_sigma_ratio=0.5)
+
+
+def test_poses_of_one_object_that_no_view_separates_are_a_settled_answer(active_db):
+    names = active_db.object_names
+    tilted = rotation_between(np.array([0, 0, 1.0]), np.array([1.0, 0, 0]))
+
+    def answer(second: str) -> bool:
+        engine = Engine(active_db, ActiveParams(final_refine=False))
+        engine.tracker.hypotheses = [
+            Hypothesis(names.index("cylinder"), "cylinder", np.eye(3), np.zeros(3), costs=[0.1]),
+            Hypothesis(names.index(second), second, tilted, np.zeros(3), costs=[0.3]),
+        ]
+        engine.stop_reason = "indistinguishable"
+        return engine.result().success
+
+    assert answer("cylinder")  # two poses of the cylinder: the object is settled
+    assert not answer("bunny")  # two objects: it is not
