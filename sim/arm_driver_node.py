@@ -2,7 +2,8 @@
 
 Subscribes `next_view`; solves IK for the requested optical-frame pose (or, when that is out of
 reach, for the nearest reachable pose looking at the same point), moves there with interpolated
-joint motion (publishing `joint_states`), and publishes `camera/image_raw`, `camera/camera_info`,
+joint motion along a path checked for collisions (straight, or by way of the ready pose),
+publishing `joint_states`, and publishes `camera/image_raw`, `camera/camera_info`,
 `camera/pose` (the pose actually reached) and `camera/depth/image_raw` (32FC1, metres) with one
 stamp per frame at a fixed rate.
 """
@@ -62,21 +63,22 @@ class SimArmNode(CameraSourceNode):
         self.get_logger().info(f"simulated arm with {self.model.name!r} on the table")
         self.start()
 
-    def _reachable_goal(self, scene, T: np.ndarray) -> tuple[np.ndarray | None, np.ndarray]:
-        """Joints for T, else for the nearest reachable pose looking at the same point."""
-        q = scene.solve_ik(T)
-        if q is not None:
-            return q, T
+    def _reachable_goal(self, scene, T: np.ndarray) -> tuple[list[np.ndarray] | None, np.ndarray]:
+        """Collision-free joint waypoints to T, else to the nearest pose looking at the same point
+        that the arm can reach and get to."""
         look = float(self.get_parameter("look_distance").value)
         target = T[:3, 3] + look * T[:3, 2]
         d0 = -T[:3, 2]
         dirs = view_sphere_for_count(642).directions
         dirs = dirs[dirs[:, 2] > 0.05]
-        for d in dirs[np.argsort(-(dirs @ d0))]:  # nearest first; about 3 ms per IK attempt
-            T_alt = camera_pose(target, d, look)
-            q = scene.solve_ik(T_alt)
-            if q is not None:
-                return q, T_alt
+        goals = [T] + [camera_pose(target, d, look) for d in dirs[np.argsort(-(dirs @ d0))]]  # nearest first
+        for T_goal in goals:  # about 3 ms per IK attempt
+            q = scene.solve_ik(T_goal)
+            if q is None:
+                continue
+            path = scene.plan_path(scene.q, q)
+            if path is not None:
+                return path, T_goal
         return None, T
 
     def run(self) -> None:
@@ -88,12 +90,13 @@ class SimArmNode(CameraSourceNode):
                          self.rng)
         try:
             start = np.asarray(self.get_parameter("start_direction").value, float)
-            q_goal, _ = self._reachable_goal(scene, camera_pose(
+            path, _ = self._reachable_goal(scene, camera_pose(
                 self.T_world_centred[:3, 3], start / np.linalg.norm(start),
                 float(self.get_parameter("look_distance").value)))
-            if q_goal is not None:
-                scene.q = q_goal
-                scene.set_joints(q_goal)
+            waypoints: list[np.ndarray] = []
+            if path is not None:  # the episode starts there: no need to drive
+                scene.q = path[-1]
+                scene.set_joints(scene.q)
             period = 1.0 / float(self.get_parameter("rate").value)
             names = [f"joint_{i + 1}" for i in range(6)]
             truth = self.T_world_centred @ make_transform(np.eye(3), -self.model.centre)
@@ -101,18 +104,20 @@ class SimArmNode(CameraSourceNode):
                 t0 = time.monotonic()
                 request = self.take_request()
                 if request is not None:
-                    q, T_goal = self._reachable_goal(scene, request)
-                    if q is None:
+                    path, T_goal = self._reachable_goal(scene, request)
+                    if path is None:
                         self.get_logger().warn("next_view is out of reach and no reachable pose is near: staying")
                     else:
                         if not np.allclose(T_goal, request):
                             self.get_logger().info("next_view out of reach: moving to the nearest reachable pose")
-                        q_goal = q
-                if q_goal is not None:
+                        waypoints = path
+                if waypoints:
                     step = float(self.get_parameter("joint_speed").value) * period
-                    delta = q_goal - scene.q
+                    delta = waypoints[0] - scene.q
                     scene.q = scene.q + min(1.0, step / max(np.abs(delta).max(), 1e-9)) * delta
                     scene.set_joints(scene.q)
+                    if np.abs(waypoints[0] - scene.q).max() < 1e-9:
+                        waypoints.pop(0)
                 frame = scene.render(scene.camera_pose())
                 stamp = self.publish_frame(frame.rgb, frame.T_world_cam, frame.depth)
                 js = JointState(name=names, position=[float(v) for v in scene.q])

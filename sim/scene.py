@@ -2,8 +2,9 @@
 
 Inverse kinematics is pybullet's default solver (IK_SDLS segfaults on this machine), seeded from
 a bent ready pose with joint 1 aimed at the target's azimuth; every solution is checked by
-forward kinematics, joint limits, self-collision and contact with the table and the object.
-Images come from pybullet's TinyRenderer, which also gives ground-truth segmentation.
+forward kinematics, joint limits, self-collision and contact with the table and the object,
+and so is every joint-space move to it, along the way. Images come from pybullet's
+TinyRenderer, which also gives ground-truth segmentation.
 """
 
 from __future__ import annotations
@@ -102,6 +103,33 @@ class SimScene:
                 if p.getClosestPoints(self.arm, self.arm, 0.0, linkIndexA=a, linkIndexB=b, physicsClientId=c):
                     return True
         return False
+
+    def path_free(self, q_from: np.ndarray, q_to: np.ndarray, step_deg: float = 3.0) -> bool:
+        """True when the straight joint-space move from q_from to q_to collides nowhere (checked
+        at least every `step_deg` of the joint that moves most)."""
+        delta = np.asarray(q_to, float) - np.asarray(q_from, float)
+        n = max(1, int(np.ceil(np.degrees(np.abs(delta).max()) / step_deg)))
+        try:
+            for i in range(1, n):
+                self.set_joints(q_from + (i / n) * delta)
+                if self.in_collision():
+                    return False
+            return True
+        finally:
+            self.set_joints(self.q)
+
+    def plan_path(self, q_from: np.ndarray, q_to: np.ndarray) -> list[np.ndarray] | None:
+        """Collision-free joint waypoints ending at q_to: the straight move when it is free, else a
+        retreat to the ready pose, a turn of the base joint there, and the approach; None if
+        neither is free."""
+        if self.path_free(q_from, q_to):
+            return [np.asarray(q_to, float)]
+        lift, turn = READY.copy(), READY.copy()
+        lift[0], turn[0] = q_from[0], q_to[0]
+        route = [np.asarray(q_from, float), lift, turn, np.asarray(q_to, float)]
+        if all(self.path_free(a, b) for a, b in zip(route[:-1], route[1:], strict=True)):
+            return route[1:]
+        return None
 
     def solve_ik(self, T_world_cam: np.ndarray, tol_pos: float = 0.005, tol_deg: float = 2.0) -> np.ndarray | None:
         """Joint angles that put the camera at T_world_cam, or None (out of reach, limits, collision)."""

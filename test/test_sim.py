@@ -61,3 +61,26 @@ def test_rendering_gives_depth_and_a_true_mask_that_segmentation_matches(scene):
     cv2.fillPoly(filled, [np.round(contour.polygon).astype(np.int32)], 1)
     iou = (filled.astype(bool) & on).sum() / (filled.astype(bool) | on).sum()
     assert iou > 0.95 and seg.any()
+
+
+def test_moves_are_checked_for_collisions_along_the_way(scene):
+    centre = scene.T_world_centred[:3, 3]
+
+    def low_view(azimuth_deg: float) -> np.ndarray:
+        az, el = np.radians(azimuth_deg), np.radians(5.0)
+        q = scene.solve_ik(camera_pose(centre, np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az),
+                                                         np.sin(el)]), 0.3))
+        assert q is not None
+        return q
+
+    # Both ends are free, but the straight joint-space swing between them passes through a collision.
+    a, b = low_view(-140), low_view(100)
+    assert not scene.path_free(a, b)
+    route = scene.plan_path(a, b)
+    assert route is not None and len(route) == 3  # back by way of the ready pose
+    np.testing.assert_array_equal(route[-1], b)
+    legs = [a, *route]
+    assert all(scene.path_free(p, q) for p, q in zip(legs[:-1], legs[1:], strict=True))
+    near = low_view(-120)
+    assert scene.path_free(a, near) and len(scene.plan_path(a, near)) == 1
+    np.testing.assert_allclose(scene.camera_pose(), scene.camera_pose(scene.q))  # the arm is left as it was
