@@ -60,8 +60,8 @@ def main() -> None:
         rows += run_set("hard_set.yaml", args.hard_trials, args.seed)
     print("\n## Episodes: NBV against random and fixed scan order (same episodes per planner)")
     print(table(rows, ["set", "planner", "trials", "success_rate", "object_rate", "mean_views", "p95_views",
-                       "multi_view_share", "moves_mean", "mean_planning_ms", "mean_step_ms", "planning_share",
-                       "median_held_out_iou"]))
+                       "multi_view_share", "ambiguous_first_view_share", "moves_mean", "mean_planning_ms",
+                       "mean_step_ms", "planning_share", "median_held_out_iou"]))
 
 
 if __name__ == "__main__":

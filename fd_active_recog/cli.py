@@ -241,6 +241,10 @@ def summarise_episodes(outcomes: list, planner: str) -> dict:
         "p95_views": float(np.percentile(views, 95)),
         "moves_mean": float((views - 1).mean()),
         "multi_view_share": float((views > 1).mean()),
+        # Episodes whose first view left object or pose open (the rest only took a confirming view).
+        "ambiguous_first_view_share": float(np.mean([
+            len(o.result.steps) > 1 and not (o.result.steps[0].plan is not None and o.result.steps[0].plan.confirming)
+            for o in outcomes])),
         "mean_planning_ms": float(np.mean(planning)) if planning else 0.0,
         "mean_step_ms": float(np.mean(step_ms)),
         "planning_share": float(np.sum(planning) / max(np.sum(step_ms), 1e-9)),

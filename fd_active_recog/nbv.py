@@ -122,6 +122,7 @@ class Plan:
     planning_ms: float
     reason: str | None = None  # why no view was chosen
     separable_pairs: int = 0  # hypothesis pairs some reachable view can tell apart
+    confirming: bool = False  # a view that checks a settled answer (see Planner.confirm)
 
     def to_json(self) -> dict:
         """JSON-ready summary (energies reduced to a few statistics)."""
@@ -134,6 +135,7 @@ class Plan:
             },
             "reachable_views": self.reachable,
             "separable_pairs": self.separable_pairs,
+            "confirming": self.confirming,
             "planning_ms": round(self.planning_ms, 4),
             "reason": self.reason,
         }
@@ -230,7 +232,8 @@ class Planner:
         else:
             angle = np.degrees(np.arccos(np.clip(self.directions[cand] @ current, -1.0, 1.0)))
             pick = int(cand[np.argmin(np.abs(angle - self.params.confirm_angle_deg))])
-        return Plan(self.directions[pick].copy(), None, None, len(cand), (time.perf_counter() - t0) * 1e3)
+        return Plan(self.directions[pick].copy(), None, None, len(cand), (time.perf_counter() - t0) * 1e3,
+                    confirming=True)
 
     def view_energy(
         self, tracker: HypothesisTracker, hyps: list[Hypothesis], directions: np.ndarray, min_energy: float = 0.0

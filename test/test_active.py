@@ -182,7 +182,7 @@ def test_a_settled_first_view_is_confirmed_from_a_second(active_db, active_model
     assert once.result.views == 1 and once.result.stop_reason == "single_hypothesis"
     _, out = run(active_db, active_models, camera, "cylinder", start)
     assert out.result.views == 2 and out.result.object == "cylinder"
-    assert out.result.steps[0].plan.energy is None  # a confirming view, not one planned from energies
+    assert out.result.steps[0].plan.confirming and out.result.steps[0].plan.energy is None
     first, second = (s.T_world_cam[:3, 3] / np.linalg.norm(s.T_world_cam[:3, 3]) for s in out.result.steps[:2])
     assert abs(np.degrees(np.arccos(first @ second)) - PlannerParams().confirm_angle_deg) < 10
 
