@@ -24,4 +24,4 @@ recognizer:
   refine_max_angle_deg: 30.0
   refine_objects: 2
   pose_class_deg: 20.0    # poses further apart than this are distinct (ambiguity)
-  max_candidates: 10
+  max_candidates: 30      # a cap on candidate views; fine_ratio defines the set (10 cut off 1 % of true objects)

@@ -35,7 +35,7 @@ class RecognizerParams:
     refine_max_angle_deg: float = 30.0
     refine_objects: int = 2  # how many of the best objects get the refinement
     pose_class_deg: float = 20.0  # poses further apart than this count as distinct
-    max_candidates: int = 10
+    max_candidates: int = 30  # a cap only: fine_ratio defines the set, and 10 cut true objects off it
 
     def __post_init__(self) -> None:
         if self.identify_ratio < 1 or self.fine_ratio < 1:
