@@ -90,14 +90,11 @@ def _distance_to(colour: np.ndarray):
     """|x - colour| per channel, as a function of an image: absdiff against a same-sized image of
     the colour, which OpenCV does an order of magnitude faster than against a scalar."""
     value = np.clip(np.rint(colour), 0, 255).astype(np.uint8)
-    cache: dict[tuple, np.ndarray] = {}
 
     def distance(x: np.ndarray) -> np.ndarray:
-        ref = cache.get(x.shape)
-        if ref is None:
-            ref = cache.setdefault(x.shape, np.empty(x.shape, np.uint8))
-            # Row by row: numpy broadcasts a whole row per copy, but a 3-vector only per pixel.
-            ref[:] = np.tile(value, x.shape[1]).reshape(x.shape[1:]) if x.ndim == 3 else value[0]
+        ref = np.empty(x.shape, np.uint8)
+        # Row by row: numpy broadcasts a whole row per copy, but a 3-vector only per pixel.
+        ref[:] = np.tile(value, x.shape[1]).reshape(x.shape[1:]) if x.ndim == 3 else value[0]
         return cv2.absdiff(x, ref)
 
     return distance

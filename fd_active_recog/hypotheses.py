@@ -72,18 +72,18 @@ class Hypothesis:
     costs: list[float] = field(default_factory=list)  # one per view seen so far
     born: int = 0
     members: int = 1  # equivalent hypotheses merged into this one
-    estimates: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)  # per-view (R, centre)
+    estimates: list[np.ndarray] = field(default_factory=list)  # per-view rotation estimates
     # Per-view (centre, unit viewing ray): a view fixes the centre across its ray far better than
     # along it, where only the silhouette's scale speaks.
     centre_estimates: list[tuple[np.ndarray, np.ndarray | None]] = field(default_factory=list)
 
-    def fuse(self, R: np.ndarray, centre: np.ndarray) -> None:
-        """Add one view's pose estimate; the rotation becomes the mean over all estimates."""
+    def fuse(self, R: np.ndarray) -> None:
+        """Add one view's rotation estimate; the rotation becomes the mean over all estimates."""
         if not self.estimates:
-            self.estimates.append((self.R_world_obj, self.centre_world))
-        self.estimates.append((R, centre))
-        Rs = np.stack([e[0] for e in self.estimates])
-        self.R_world_obj = chordal_mean(Rs, np.full(len(Rs), 1.0 / len(Rs)))
+            self.estimates.append(self.R_world_obj)
+        self.estimates.append(R)
+        n = len(self.estimates)
+        self.R_world_obj = chordal_mean(np.stack(self.estimates), np.full(n, 1.0 / n))
 
     def fuse_centre(self, centre: np.ndarray, ray: np.ndarray, depth_sigma_ratio: float) -> None:
         """Add one view's centre estimate and triangulate: each view weighs its depth direction
@@ -235,8 +235,10 @@ class HypothesisTracker:
         # Each object's best candidate first: many equally good views of one object (any view
         # of a sphere) must not crowd out a rival object that the next view could confirm.
         seen: set[int] = set()
-        leaders = [c for c in candidates if not (c.object_index in seen or seen.add(c.object_index))]
-        rest = [c for c in candidates if all(c is not lead for lead in leaders)]
+        leaders, rest = [], []
+        for c in candidates:
+            (rest if c.object_index in seen else leaders).append(c)
+            seen.add(c.object_index)
         out = []
         for c in (leaders + rest)[: self.params.new_per_view]:
             T_world_obj = T_world_cam @ c.T_cam_obj
@@ -260,7 +262,7 @@ class HypothesisTracker:
         cam = obs.T_world_cam[:3, 3]
         for h, (R, c) in zip(self.hypotheses, self.estimate(self.hypotheses, obs), strict=True):
             if (np.trace(h.R_world_obj.T @ R) - 1) / 2 > cos_limit and np.linalg.norm(c - h.centre_world) < 0.03:
-                h.fuse(R, c)
+                h.fuse(R)
                 h.fuse_centre(c, (c - cam) / np.linalg.norm(c - cam), self.params.depth_sigma_ratio)
         fresh = [h for h in self.from_candidates(candidates, obs.T_world_cam, k) if not self._duplicate(h)]
         if fresh:

@@ -199,19 +199,24 @@ class Planner:
         E, separable = self.view_energy(tracker, leaders, self.directions[cand], self.params.min_energy)
         energies = np.full(len(self.directions), -1.0)
         energies[cand] = E
-        if self.kind == "random":
-            pick = int(self.rng.choice(cand))
-        elif self.kind == "fixed":
-            # Scan order: the reachable viewpoint farthest from everything seen so far.
-            seen = np.stack(visited) if visited else current[None]
-            pick = int(cand[np.argmin((self.directions[cand] @ seen.T).max(axis=1))])
-        else:
+        pick = self._baseline_pick(cand, visited, current)
+        if pick is None:
             near = np.nonzero(E >= E.max() * (1.0 - self.params.tie_tolerance))[0]
             # Among near-equal energies, the shortest camera move.
             pick = int(cand[near[np.argmax(self.directions[cand[near]] @ current)]])
         energy = float(energies[pick])
         ms = (time.perf_counter() - t0) * 1e3
         return Plan(self.directions[pick].copy(), energy, energies, len(cand), ms, separable_pairs=separable)
+
+    def _baseline_pick(self, cand: np.ndarray, visited: list[np.ndarray], current: np.ndarray) -> int | None:
+        """The random or fixed-order choice among candidate views; None for `nbv`."""
+        if self.kind == "random":
+            return int(self.rng.choice(cand))
+        if self.kind == "fixed":
+            # Scan order: the reachable viewpoint farthest from everything seen so far.
+            seen = np.stack(visited) if visited else current[None]
+            return int(cand[np.argmin((self.directions[cand] @ seen.T).max(axis=1))])
+        return None
 
     def confirm(self, visited: list[np.ndarray], current: np.ndarray) -> Plan:
         """A view that checks a settled answer from elsewhere (one silhouette leaves depth loose).
@@ -224,12 +229,8 @@ class Planner:
         cand = self.candidates(visited)
         if len(cand) == 0:
             return Plan(None, None, None, 0, (time.perf_counter() - t0) * 1e3, "no_reachable_view")
-        if self.kind == "random":
-            pick = int(self.rng.choice(cand))
-        elif self.kind == "fixed":
-            seen = np.stack(visited) if visited else current[None]
-            pick = int(cand[np.argmin((self.directions[cand] @ seen.T).max(axis=1))])
-        else:
+        pick = self._baseline_pick(cand, visited, current)
+        if pick is None:
             angle = np.degrees(np.arccos(np.clip(self.directions[cand] @ current, -1.0, 1.0)))
             pick = int(cand[np.argmin(np.abs(angle - self.params.confirm_angle_deg))])
         return Plan(self.directions[pick].copy(), None, None, len(cand), (time.perf_counter() - t0) * 1e3,
