@@ -218,7 +218,7 @@ def test_record_an_episode_then_recognise_offline_and_replay_live(ros, world):  
                                "--loop", "--topics", "camera/image_raw", "camera/pose", "camera/camera_info"],
                               env=ros.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                               start_new_session=True)
-    time.sleep(1.5)  # the player waits 1 s for discovery, then replays from the start
+    time.sleep(1.5)  # the player waits for the recognizer to subscribe, then replays from the start
     ok, replayed = ros.trigger()
     os.killpg(player.pid, signal.SIGINT)
     player.wait(timeout=20)

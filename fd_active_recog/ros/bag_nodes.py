@@ -121,7 +121,12 @@ def play(path: str, rate: float = 1.0, start_offset: float = 0.0, loop: bool = F
         # Reliable publishers match reliable and best-effort subscribers alike, and deliver whole
         # large images where best effort on both sides loses fragments.
         pubs[c.id] = node.create_publisher(message_class(c.msgtype), name, qos_for(c.topic, reliable=True))
-    time.sleep(1.0)  # let subscribers discover the publishers before the first message
+    # Messages published before a subscriber has matched are lost: wait for every topic to have
+    # one (up to a few seconds; a bag may also be played to nobody).
+    deadline = time.monotonic() + 3.0
+    while time.monotonic() < deadline and not all(pub.get_subscription_count() > 0 for pub in pubs.values()):
+        time.sleep(0.05)
+    time.sleep(1.0)  # a match is seen here before the writer and reader have finished their handshake
     published, lateness = 0, []
     start = reader.start_time + int(start_offset * 1e9)
     try:
