@@ -90,6 +90,9 @@ def main() -> None:
     ap.add_argument("--per-object", type=int, default=20, help="test images per object")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--json", action="store_true", help="also print one JSON line with every figure")
+    ap.add_argument("--views", type=int, nargs="+", default=[320, 80], help="view-sphere sizes to measure")
+    ap.add_argument("--chi", type=float, nargs="+", default=[0.05, 0.5], help="reduction thresholds to measure")
+    ap.add_argument("--skip-size-set", action="store_true")
     ap.add_argument("--skip-baselines", action="store_true")
     ap.add_argument("--only-baselines", action="store_true")
     args = ap.parse_args()
@@ -108,8 +111,8 @@ def main() -> None:
 
         compare_baselines(get_database(config, 320, 0.05)[0], images, symmetric)
         return
-    for views in (320, 80):
-        for chi in (0.05, 0.5):
+    for views in args.views:
+        for chi in args.chi:
             db, build_s = get_database(config, views, chi)
             for clusters in (True, False):
                 res = evaluate(db, images, symmetric, RecognizerParams(use_clusters=clusters))
@@ -130,17 +133,18 @@ def main() -> None:
           f"total_ms_med {no_refine['total_ms_med']:.3f}")
     everything["no_refine"] = no_refine
 
-    size_config = ROOT / "config" / "size_set.yaml"
-    size_models, _ = load_objects_config(size_config)
-    size_images = render_test_set(size_models, args.per_object, args.seed + 1)
-    size_db, _ = get_database(size_config, 320, 0.05)
-    size_rows = []
-    for use_distance in (False, True):
-        res = evaluate(size_db, size_images, symmetric_names(size_config), RecognizerParams(), use_distance)
-        size_rows.append({"size_cue": "yes" if use_distance else "no", **res})
-        everything[f"size_cue_{use_distance}"] = res
-    print(f"\n## Objects that differ mainly in size ({', '.join(m.name for m in size_models)})")
-    print(table(size_rows, ["size_cue", "images", "top1", "recall", "set_median", "scale_err_med", "iou_med"]))
+    if not args.skip_size_set:
+        size_config = ROOT / "config" / "size_set.yaml"
+        size_models, _ = load_objects_config(size_config)
+        size_images = render_test_set(size_models, args.per_object, args.seed + 1)
+        size_db, _ = get_database(size_config, 320, 0.05)
+        size_rows = []
+        for use_distance in (False, True):
+            res = evaluate(size_db, size_images, symmetric_names(size_config), RecognizerParams(), use_distance)
+            size_rows.append({"size_cue": "yes" if use_distance else "no", **res})
+            everything[f"size_cue_{use_distance}"] = res
+        print(f"\n## Objects that differ mainly in size ({', '.join(m.name for m in size_models)})")
+        print(table(size_rows, ["size_cue", "images", "top1", "recall", "set_median", "scale_err_med", "iou_med"]))
 
     if not args.skip_baselines:
         from baselines import compare_baselines

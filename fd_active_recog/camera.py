@@ -55,7 +55,7 @@ class CameraIntrinsics:
         if self.has_distortion:
             und = cv2.undistortPoints(pts.reshape(-1, 1, 2), self.K, np.asarray(self.distortion))
             return und.reshape(-1, 2)
-        return np.column_stack([(pts[:, 0] - self.cx) / self.fx, (pts[:, 1] - self.cy) / self.fy])
+        return (pts - (self.cx, self.cy)) / (self.fx, self.fy)
 
     def project(self, points_cam: np.ndarray) -> np.ndarray:
         """Pixel coordinates of (n, 3) points in the optical frame (no distortion)."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property, lru_cache
 
 import cv2
 import numpy as np
@@ -42,18 +43,24 @@ class SegmentationParams:
 class ContourResult:
     """Outer contour of the object in one image, with flags instead of exceptions."""
 
-    points: np.ndarray | None  # (N, 2) float pixel coordinates, resampled, fixed orientation
+    polygon: np.ndarray | None  # (M, 2) boundary pixels moved out to the true edge, positive area
     area_px: float = 0.0
-    polygon: np.ndarray | None = field(default=None, repr=False)  # (M, 2) raw boundary pixels
+    n_samples: int = DEFAULT_SAMPLES
     no_object: bool = False
     touches_border: bool = False
     too_small: bool = False
     mask: np.ndarray | None = field(default=None, repr=False)
 
+    @cached_property
+    def points(self) -> np.ndarray | None:
+        """(N, 2) float pixel coordinates, resampled by arc length, fixed orientation."""
+        # Computed on demand: recognition resamples the polygon in its own normalised frame.
+        return None if self.polygon is None else resample_closed(self.polygon, self.n_samples)
+
     @property
     def usable(self) -> bool:
         """True when a contour exists and is large enough to match (border contact is allowed)."""
-        return self.points is not None and not self.no_object and not self.too_small
+        return self.polygon is not None and not self.no_object and not self.too_small
 
     def flags(self) -> dict[str, bool]:
         """The flags as a JSON-ready mapping."""
@@ -100,14 +107,30 @@ def _distance_to(colour: np.ndarray):
     return distance
 
 
+def channel_median(samples: np.ndarray) -> np.ndarray:
+    """Per-channel median of (L, C) uint8 samples, from histograms (np.median sorts, ~20x slower)."""
+    x = samples.reshape(len(samples), -1)
+    n = len(x)
+    out = np.empty(x.shape[1])
+    for c in range(x.shape[1]):
+        cdf = np.cumsum(np.bincount(x[:, c], minlength=256))
+        lo, hi = np.searchsorted(cdf, [(n - 1) // 2, n // 2], side="right")
+        out[c] = 0.5 * (lo + hi)
+    return out
+
+
 def background_modes(border: np.ndarray, min_contrast: float, max_modes: int = 3) -> list[np.ndarray]:
     """Background colours seen on the image border: the median when the border is one colour,
     else the k-means modes that cover at least a fifth of it (e.g. a table and the void beyond it;
     an object cut by the border covers less and stays foreground)."""
-    median = np.median(border, axis=0)
-    if np.mean(np.abs(border - median).max(axis=1) < min_contrast) >= 0.95:
+    border = border.reshape(len(border), -1)
+    median = channel_median(border) if border.dtype == np.uint8 else np.median(border, axis=0)
+    # Twice the distance in int16: exact for half-integer medians, and far cheaper than floats.
+    twice = np.abs(border.astype(np.int16) * 2 - np.rint(2 * median).astype(np.int16))
+    spread = twice[:, 0] if twice.shape[1] == 1 else np.maximum.reduce([twice[:, c] for c in range(twice.shape[1])])
+    if np.count_nonzero(spread < 2 * min_contrast) >= 0.95 * len(border):
         return [median]
-    samples = border.reshape(len(border), -1).astype(np.float32)
+    samples = border.astype(np.float32)
     k = min(max_modes, len(samples))
     criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 1.0)
     _, labels, centres = cv2.kmeans(samples, k, None, criteria, 2, cv2.KMEANS_PP_CENTERS)
@@ -116,11 +139,10 @@ def background_modes(border: np.ndarray, min_contrast: float, max_modes: int = 3
     return modes or [median]
 
 
-def _score_function(img: np.ndarray, params: SegmentationParams):
-    """Per-pixel foreground score (uint8, higher = object) for the chosen method, fitted on `img`."""
+def _score_function(border: np.ndarray, params: SegmentationParams):
+    """Per-pixel foreground score (uint8, higher = object) for the chosen method, fitted on the
+    image border `border` (L[, C])."""
     if params.method == "border":
-        pix = img if img.ndim == 3 else img[:, :, None]
-        border = np.concatenate([pix[0], pix[-1], pix[:, 0], pix[:, -1]])
         distances = [_distance_to(np.atleast_1d(b)) for b in background_modes(border, params.min_contrast)]
 
         def score(x: np.ndarray) -> np.ndarray:
@@ -147,6 +169,20 @@ def _score_function(img: np.ndarray, params: SegmentationParams):
 def _border(img: np.ndarray) -> np.ndarray:
     """The outermost rows and columns of an image as one (1, L[, C]) strip."""
     strip = np.concatenate([img[0], img[-1], img[:, 0], img[:, -1]])
+    return strip[None]
+
+
+def _half_size_border(img: np.ndarray) -> np.ndarray:
+    """_border of the image at half size (area averaging), from the outer two rows and columns
+    alone: the background model keeps its half-size calibration without a full-image pass."""
+    h, w = img.shape[:2]
+
+    def area(strip: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+        out = cv2.resize(np.ascontiguousarray(strip), size, interpolation=cv2.INTER_AREA)
+        return out.reshape(-1, *img.shape[2:])
+
+    strip = np.concatenate([area(img[:2], (w // 2, 1)), area(img[-2:], (w // 2, 1)),
+                            area(img[:, :2], (1, h // 2)), area(img[:, -2:], (1, h // 2))])
     return strip[None]
 
 
@@ -179,9 +215,13 @@ def _mask(score: np.ndarray, thresholds: tuple[float, float], params: Segmentati
         _, low = cv2.threshold(score, fill, 1, cv2.THRESH_BINARY)
         mask = cv2.bitwise_or(mask, cv2.erode(low, FILL_MARGIN))
     if params.open_radius > 0:
-        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * params.open_radius + 1,) * 2)
-        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, k)
+        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, _disc(params.open_radius))
     return mask
+
+
+@lru_cache(maxsize=8)
+def _disc(radius: int) -> np.ndarray:
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1,) * 2)
 
 
 def _blur(img: np.ndarray, params: SegmentationParams) -> np.ndarray:
@@ -195,22 +235,26 @@ def _blur(img: np.ndarray, params: SegmentationParams) -> np.ndarray:
 def segment_roi(image: np.ndarray, params: SegmentationParams = SegmentationParams()) -> tuple[np.ndarray, tuple]:
     """Binary object mask (H, W) uint8 and the box (r0, r1, c0, c1) outside which it is empty.
 
-    Coarse to fine: the background model and the fill threshold come from a half-size image
-    (area averaging filters it as much as the blur filters the full one), Otsu's threshold and
-    the object's bounding box from a quarter-size one; the mask is then made at full resolution
-    inside that box only, so the cost follows the object rather than the image.
+    Coarse to fine: the background model and the fill threshold come from the border of the
+    half-size image (area averaging filters it as much as the blur filters the full one), Otsu's
+    threshold and the object's bounding box from every fourth pixel; the mask is then made at full
+    resolution inside that box only, so the cost follows the object rather than the image. A
+    mask that reaches the box's edge inside the image (a thin part the sparse pass missed) grows
+    the box and is made again.
     """
     img = validate_image(image)
     h, w = img.shape[:2]
     if min(h, w) < 256:
-        score_fn = _score_function(img, params)
+        score_fn = _score_function(_border(img)[0], params)
         score = score_fn(_blur(img, params))
         return _mask(score, _threshold(score, _border(score), params), params), (0, h, 0, w)
-    half = cv2.resize(img, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
-    quarter = cv2.resize(half, (w // 4, h // 4), interpolation=cv2.INTER_AREA)
-    score_fn = _score_function(half, params)
+    half_border = _half_size_border(img)
+    score_fn = _score_function(half_border[0], params)
+    # Every fourth pixel of every fourth row: the only pass over the whole image reads a quarter
+    # of it. The pass only sets Otsu's threshold and bounds the box, which noise barely moves.
+    quarter = cv2.resize(img, (w // 4, h // 4), interpolation=cv2.INTER_NEAREST)
     quarter_score = score_fn(quarter)
-    threshold = _threshold(quarter_score, score_fn(_border(half)), params)
+    threshold = _threshold(quarter_score, score_fn(half_border), params)
     # The box only bounds the fine pass: a plain low threshold errs on the large side, which
     # costs time but never clips a thin part the opening would have removed.
     _, coarse = cv2.threshold(quarter_score, min(threshold), 1, cv2.THRESH_BINARY)
@@ -221,7 +265,17 @@ def segment_roi(image: np.ndarray, params: SegmentationParams = SegmentationPara
     pad = 6 + params.open_radius
     r0, r1 = max(4 * y - pad, 0), min(4 * (y + bh) + pad, h)
     c0, c1 = max(4 * x - pad, 0), min(4 * (x + bw) + pad, w)
-    mask[r0:r1, c0:c1] = _mask(score_fn(_blur(img[r0:r1, c0:c1], params)), threshold, params)
+    while True:
+        roi = _mask(_blur(score_fn(img[r0:r1, c0:c1]), params), threshold, params)
+        # Sides where the mask reaches a box edge that is not the image's edge.
+        grow = [r0 > 0 and roi[0].any(), r1 < h and roi[-1].any(), c0 > 0 and roi[:, 0].any(),
+                c1 < w and roi[:, -1].any()]
+        if not any(grow):
+            break
+        step = 8 * pad
+        r0, r1 = (max(r0 - step, 0) if grow[0] else r0), (min(r1 + step, h) if grow[1] else r1)
+        c0, c1 = (max(c0 - step, 0) if grow[2] else c0), (min(c1 + step, w) if grow[3] else c1)
+    mask[r0:r1, c0:c1] = roi
     return mask, (int(r0), int(r1), int(c0), int(c1))
 
 
@@ -230,19 +284,28 @@ def segment(image: np.ndarray, params: SegmentationParams = SegmentationParams()
     return segment_roi(image, params)[0]
 
 
+def _signed_area(p: np.ndarray) -> float:
+    x, y = p[:, 0], p[:, 1]
+    return 0.5 * float(x[:-1] @ y[1:] - x[1:] @ y[:-1] + x[-1] * y[0] - x[0] * y[-1])
+
+
 def resample_closed(points: np.ndarray, n: int = DEFAULT_SAMPLES) -> np.ndarray:
     """n points equally spaced in arc length along a closed polygon, in positive-area orientation."""
     p = np.asarray(points, dtype=np.float64)
-    x, y = p[:, 0], p[:, 1]
-    if 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) < 0:
+    if _signed_area(p) < 0:
         p = p[::-1]
-    closed = np.vstack([p, p[:1]])
-    seg = np.linalg.norm(np.diff(closed, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
+    closed = np.concatenate([p, p[:1]])
+    step = np.diff(closed, axis=0)
+    s = np.empty(len(closed))
+    s[0] = 0.0
+    np.cumsum(np.sqrt(step[:, 0] ** 2 + step[:, 1] ** 2), out=s[1:])  # hypot is several times slower
     if s[-1] <= 0:
         raise ImageError("degenerate contour of zero length")
     t = np.arange(n) * (s[-1] / n)
-    return np.column_stack([np.interp(t, s, closed[:, 0]), np.interp(t, s, closed[:, 1])])
+    out = np.empty((n, 2))
+    out[:, 0] = np.interp(t, s, closed[:, 0])
+    out[:, 1] = np.interp(t, s, closed[:, 1])
+    return out
 
 
 def outward_offset(polygon: np.ndarray, distance: float = 0.5) -> np.ndarray:
@@ -254,11 +317,17 @@ def outward_offset(polygon: np.ndarray, distance: float = 0.5) -> np.ndarray:
     p = np.asarray(polygon, dtype=np.float64)
     if len(p) < 3:
         return p
-    tangent = np.roll(p, -2, axis=0) - np.roll(p, 2, axis=0)
-    norm = np.linalg.norm(tangent, axis=1, keepdims=True)
-    tangent = np.where(norm > 0, tangent / np.maximum(norm, 1e-12), 0.0)
-    sign = 1.0 if 0.5 * np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1]) > 0 else -1.0
-    return p + sign * distance * np.column_stack([tangent[:, 1], -tangent[:, 0]])
+    # Central difference over two samples either side, on the closed curve.
+    wrapped = np.concatenate([p[-2:], p, p[:2]])
+    tangent = wrapped[4:] - wrapped[:-4]
+    norm = np.sqrt(tangent[:, 0] ** 2 + tangent[:, 1] ** 2)
+    scale = np.where(norm > 0, distance / np.maximum(norm, 1e-12), 0.0)
+    if _signed_area(p) <= 0:
+        scale = -scale
+    out = p.copy()
+    out[:, 0] += scale * tangent[:, 1]
+    out[:, 1] -= scale * tangent[:, 0]
+    return out
 
 
 def contour_from_mask(
@@ -279,8 +348,8 @@ def contour_from_mask(
     m = border_margin_px
 
     def on_border(c: np.ndarray) -> bool:
-        c = c.reshape(-1, 2)
-        return bool((c[:, 0] < m).any() or (c[:, 1] < m).any() or (c[:, 0] >= w - m).any() or (c[:, 1] >= h - m).any())
+        x, y, bw, bh = cv2.boundingRect(c)
+        return x < m or y < m or x + bw > w - m or y + bh > h - m
 
     areas = np.array([cv2.contourArea(c) for c in contours])
     # The object is the largest region clear of the border when there is one big enough: regions
@@ -292,11 +361,13 @@ def contour_from_mask(
     edge = outward_offset(best)
     if len(best) < 3 or area <= 0:
         return ContourResult(None, area_px=area, no_object=True, mask=mask)
-    touches = on_border(best)
+    touches = on_border(contours[pick])
+    if _signed_area(edge) < 0:
+        edge = edge[::-1]
     return ContourResult(
-        resample_closed(edge, n),
+        edge,
         area_px=area,
-        polygon=edge,
+        n_samples=n,
         touches_border=touches,
         too_small=area < min_area_px,
         mask=mask,

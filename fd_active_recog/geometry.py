@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -39,13 +41,20 @@ def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Smallest rotation taking unit vector(s) `a` onto `b` (Rodrigues), shapes (3,) or (n, 3)."""
     if np.ndim(a) == 1 and np.ndim(b) == 1:
         # One pair (the common case per image): R = I + [v]x + [v]x^2 / (1 + cos), no trigonometry.
-        a1 = np.asarray(a, dtype=float) / np.linalg.norm(a)
-        b1 = np.asarray(b, dtype=float) / np.linalg.norm(b)
-        c = float(a1 @ b1)
+        # Plain floats: for three components numpy's per-call overhead is most of the cost.
+        ax, ay, az = (float(v) for v in np.asarray(a, dtype=float))
+        bx, by, bz = (float(v) for v in np.asarray(b, dtype=float))
+        na, nb = math.sqrt(ax * ax + ay * ay + az * az), math.sqrt(bx * bx + by * by + bz * bz)
+        ax, ay, az, bx, by, bz = ax / na, ay / na, az / na, bx / nb, by / nb, bz / nb
+        c = ax * bx + ay * by + az * bz
         if c > -0.999:
-            x, y, z = np.cross(a1, b1)
-            K = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-            return np.eye(3) + K + (K @ K) / (1.0 + c)
+            x, y, z = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+            k = 1.0 / (1.0 + c)
+            return np.array([
+                [1.0 - (y * y + z * z) * k, -z + x * y * k, y + x * z * k],
+                [z + x * y * k, 1.0 - (x * x + z * z) * k, -x + y * z * k],
+                [-y + x * z * k, x + y * z * k, 1.0 - (x * x + y * y) * k],
+            ])
     a2 = np.atleast_2d(np.asarray(a, dtype=float))
     b2 = np.atleast_2d(np.asarray(b, dtype=float))
     a2 = a2 / np.linalg.norm(a2, axis=1, keepdims=True)

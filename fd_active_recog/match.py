@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from functools import lru_cache
+
 import numpy as np
 
 
@@ -16,66 +19,115 @@ def discriminate(
     return np.nonzero((D < radii) | (np.abs(D - D.min()) < epsilon))[0]
 
 
-def identify(scene_moduli: np.ndarray, unit_moduli: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def identify(
+    scene_moduli: np.ndarray, unit_moduli: np.ndarray | list[np.ndarray]
+) -> tuple[np.ndarray, np.ndarray]:
     """Normalised J_r (eq. 8 over |Zh|^T |Zh|) and lambda_r (eq. 7) for all rows at once.
 
-    `unit_moduli` rows are |S_r| / ||S_r||. Returns (J, lambda * ||S_r||); J is in [0, 1].
+    `unit_moduli` rows are |S_r| / ||S_r||, one array or a list of row blocks (slices of the
+    database, taken in order). Returns (J, lambda * ||S_r||); J is in [0, 1].
     """
     norm = float(np.linalg.norm(scene_moduli))
-    cos = unit_moduli @ (scene_moduli / norm).astype(unit_moduli.dtype)
+    blocks = unit_moduli if isinstance(unit_moduli, list) else [unit_moduli]
+    unit = (scene_moduli / norm).astype(blocks[0].dtype)
+    cos = np.concatenate([b @ unit for b in blocks])
     J = 1.0 - np.clip(cos.astype(np.float64), 0.0, 1.0) ** 2
     return J, cos * norm
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """Constants of a kept-coefficient layout (one per database): slices and signed frequencies."""
+
+    K: int
+    contiguous: bool  # k = 1..K then N-K..N-1, the layout of every database
+    k_abs: np.ndarray
+    negative: np.ndarray  # (1, 2K) mask of negative frequencies
+    k_max: int
+
+
+@lru_cache(maxsize=16)
+def _layout_of(k_bytes: bytes, n: int) -> _Layout:
+    k_index = np.frombuffer(k_bytes, dtype=np.int64)
+    K = len(k_index) // 2
+    expected = np.concatenate([np.arange(1, K + 1), np.arange(n - K, n)])
+    # Fractional shifts need signed frequencies: N-k is frequency -k, not N-k.
+    k_signed = np.where(k_index > n // 2, k_index - n, k_index)
+    k_abs = np.abs(k_signed)
+    return _Layout(K, len(k_index) == 2 * K and np.array_equal(k_index, expected), k_abs, (k_signed < 0)[None, :],
+                   int(k_abs.max()))
+
+
+def _layout(k_index: np.ndarray, n: int) -> _Layout:
+    return _layout_of(np.asarray(k_index, dtype=np.int64).tobytes(), n)
 
 
 def _correlation(Zh: np.ndarray, S: np.ndarray, k_index: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     """B = conj(S_r) Zh on the kept frequencies, and P_r(delta)^* Zh for every integer shift."""
     B = np.conj(S) * Zh
+    # Double precision: the parabola through the peak needs it to place an exact shift to 1e-6.
     A = np.zeros((len(S), n), dtype=np.complex128)
-    A[:, k_index] = B
-    return B, n * np.fft.ifft(A, axis=1)
+    layout = _layout(k_index, n)
+    if layout.contiguous:
+        # Two slice copies: numpy's fancy-index assignment into 2-D is an order of magnitude slower.
+        A[:, 1 : layout.K + 1] = B[:, : layout.K]
+        A[:, n - layout.K :] = B[:, layout.K :]
+    else:
+        A[:, k_index] = B
+    return B, np.fft.ifft(A, axis=1)
+
+
+def _power(values: np.ndarray) -> np.ndarray:
+    """|values|^2 without the square root of np.abs."""
+    return values.real**2 + values.imag**2
+
+
+_NEIGHBOURHOOD = np.array([-1, 0, 1])
 
 
 def _peak(values: np.ndarray) -> np.ndarray:
     """Fractional argmax per row: a parabola through the best sample and its circular neighbours."""
-    m, n = values.shape
     best = np.argmax(values, axis=1)
-    rows = np.arange(m)
-    p0, p1, p2 = values[rows, (best - 1) % n], values[rows, best], values[rows, (best + 1) % n]
-    denom = p0 - 2 * p1 + p2
-    frac = np.where(np.abs(denom) > 1e-300, 0.5 * (p0 - p2) / np.where(denom == 0, 1, denom), 0.0)
+    p0, p1, p2 = np.take_along_axis(values, (best[:, None] + _NEIGHBOURHOOD) % values.shape[1], axis=1).T
+    # At a maximum the curvature is <= 0; a flat top (0) gets no fractional part.
+    curvature = p0 - 2 * p1 + p2
+    frac = 0.5 * (p0 - p2) / np.where(curvature < 0, curvature, -np.inf)
     return best + np.clip(frac, -0.5, 0.5)
 
 
 def _correlation_at(B: np.ndarray, k_index: np.ndarray, delta: np.ndarray, n: int) -> np.ndarray:
     """P_r(delta)^* Zh at fractional shifts, summed directly from B = conj(S_r) Zh."""
-    # Fractional shifts need signed frequencies: N-k is frequency -k, not N-k.
-    k_signed = np.where(k_index > n // 2, k_index - n, k_index)
-    k_abs = np.abs(k_signed)
+    layout = _layout(k_index, n)
     # w^k by repeated multiplication: a running product is several times cheaper than exp per
     # term, and |w| = 1 makes w^-k the conjugate of w^k.
     w = np.exp(2j * np.pi * np.asarray(delta, dtype=np.float64) / n)
-    powers = np.ones((len(w), int(k_abs.max()) + 1), dtype=np.complex128)
+    powers = np.empty((len(w), layout.k_max + 1), dtype=np.complex128)
+    powers[:, 0] = 1.0
     powers[:, 1:] = w[:, None]
     np.cumprod(powers, axis=1, out=powers)
-    terms = powers[:, k_abs]
-    np.conjugate(terms, out=terms, where=(k_signed < 0)[None, :])
+    terms = powers[:, layout.k_abs]
+    np.conjugate(terms, out=terms, where=layout.negative)
     return np.einsum("ij,ij->i", B, terms)
 
 
 def pose_search(
-    Zh: np.ndarray, S: np.ndarray, k_index: np.ndarray, n: int
+    Zh: np.ndarray, S: np.ndarray, k_index: np.ndarray, n: int, energy_S: np.ndarray | None = None,
+    energy_Z: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Start-point shift delta, similarity q = lambda e^{j phi} and normalised f_r (eq. 9-11).
 
     P_r(delta)^* Zh for every shift is one inverse FFT of conj(S_r) Zh per candidate; the best
     integer shift is refined to a fraction of a sample by a parabola through |P^* Zh|^2, and
-    q, f are evaluated there exactly. `S` is (m, 2K); returns arrays of shape (m,).
+    q, f are evaluated there exactly. `S` is (m, 2K); `energy_S` (its rows' S^* S) and
+    `energy_Z` (Zh^* Zh) may be passed when known. Returns arrays of shape (m,).
     """
     S = np.atleast_2d(S).astype(np.complex128)
-    energy_S = np.sum(np.abs(S) ** 2, axis=1)
-    energy_Z = float(np.sum(np.abs(Zh) ** 2))
+    if energy_S is None:
+        energy_S = np.sum(_power(S), axis=1)
+    if energy_Z is None:
+        energy_Z = float(np.sum(_power(Zh)))
     B, corr = _correlation(Zh, S, k_index, n)
-    delta = _peak(np.abs(corr) ** 2)
+    delta = _peak(_power(corr))
     c = _correlation_at(B, k_index, delta, n)
     q = c / energy_S
     f = np.clip(1.0 - np.abs(c) ** 2 / (energy_S * energy_Z), 0.0, None)
@@ -91,8 +143,8 @@ def constrained_fit(
     the start point is unknown. Maximises Re(e^{-j phi} P(delta)^* Zh); returns (delta, lambda, f).
     """
     S = np.atleast_2d(S).astype(np.complex128)
-    energy_S = np.sum(np.abs(S) ** 2, axis=1)
-    energy_Z = float(np.sum(np.abs(Zh) ** 2))
+    energy_S = np.sum(_power(S), axis=1)
+    energy_Z = float(np.sum(_power(Zh)))
     B, corr = _correlation(Zh, S, k_index, n)
     turn = np.exp(-1j * np.asarray(phi))[:, None]
     delta = _peak((turn * corr).real)

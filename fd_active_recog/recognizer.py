@@ -12,7 +12,7 @@ from .contour import ContourResult, SegmentationParams, extract_contour, resampl
 from .database import Database
 from .descriptors import fourier_descriptors, modulus_features
 from .errors import ConfigError
-from .geometry import rot_z, rotation_angle_deg, rotation_between, rotations_from_z
+from .geometry import rot_z, rotation_between, rotations_from_z
 from .match import discriminate, identify, pose_search
 
 
@@ -150,20 +150,28 @@ def scene_contour(polygon_px: np.ndarray, camera: CameraIntrinsics, n: int) -> S
     so that the silhouette sits on the axis removes the perspective skew of off-centre objects.
     """
     xy = camera.normalize(polygon_px)
-    rays = np.column_stack([xy, np.ones(len(xy))])
-    centre = rays.mean(axis=0)
-    R_cam_vcam = rotation_between(np.array([0.0, 0.0, 1.0]), centre / np.linalg.norm(centre))
-    v = rays @ R_cam_vcam  # R_vcam_cam @ ray, row-wise
+    mx, my = np.ones(len(xy)) @ xy / len(xy)  # a matrix product: numpy's axis-0 mean is ~7x slower
+    R_cam_vcam = rotation_between(np.array([0.0, 0.0, 1.0]), np.array([mx, my, 1.0]))
+    v = xy @ R_cam_vcam[:2] + R_cam_vcam[2]  # R_vcam_cam @ (x, y, 1), row-wise
     xy_v = v[:, :2] / v[:, 2:3]
     return SceneContour(fourier_descriptors(resample_closed(xy_v, n)), R_cam_vcam)
 
 
+def project_to_rotation(M: np.ndarray) -> np.ndarray:
+    """Nearest rotation(s) to 3x3 matrices M (..., 3, 3) in the Frobenius norm."""
+    U, _, Vt = np.linalg.svd(M)
+    R = U @ Vt
+    flip = np.linalg.det(R) < 0
+    if np.any(flip):
+        U = U.copy()
+        U[..., :, 2] *= np.where(flip, -1.0, 1.0)[..., None]
+        R = U @ Vt
+    return R
+
+
 def chordal_mean(rotations: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """Weighted chordal L2 mean of rotation matrices: the weighted sum projected onto SO(3)."""
-    M = np.einsum("n,nij->ij", weights, rotations)
-    U, _, Vt = np.linalg.svd(M)
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
-    return U @ D @ Vt
+    return project_to_rotation(np.einsum("n,nij->ij", weights, rotations))
 
 
 class SingleViewRecognizer:
@@ -207,10 +215,11 @@ class SingleViewRecognizer:
         moduli = np.abs(Zh)
         timer.lap("descriptors")
 
-        rows = self._working_subspace(moduli)
+        spans = self._working_subspace(moduli)
+        rows = np.concatenate([np.arange(a, b) for a, b in spans])
         timer.lap("discrimination")
 
-        J, lam_norm = identify(moduli, db.unit_moduli[rows])
+        J, lam_norm = identify(moduli, [db.unit_moduli[a:b] for a, b in spans])
         if distance is not None:
             # Size check on the moduli's lambda (7) before any pose work.
             lam_r = lam_norm / np.sqrt(db.energy[rows])
@@ -226,7 +235,8 @@ class SingleViewRecognizer:
         cand_rows, cand_J = rows[pick], J[pick]
         timer.lap("identification")
 
-        delta, q, f = pose_search(Zh, db.S[cand_rows], self.k_index, db.n_samples)
+        energy_Z = float(moduli @ moduli)
+        delta, q, f = pose_search(Zh, db.S[cand_rows], self.k_index, db.n_samples, db.energy[cand_rows], energy_Z)
         lam = np.abs(q)
         obj = db.view_object[cand_rows]
         cost = f.copy()
@@ -257,21 +267,16 @@ class SingleViewRecognizer:
             self._refine(np.sort(first)[: p.refine_objects], rows_out, f[order], Zh, scene, R_vcam_obj, lam_out,
                          centre_out)
         T = self._poses(scene.R_cam_vcam, R_vcam_obj, lam_out, centre_out, obj[order])
+        names = db.object_names
+        # One conversion per array, then plain Python: per-element float() on numpy scalars is slower.
+        obj_l, view_l = obj[order].tolist(), db.view_index[rows_out].tolist()
+        f_l, cost_l, J_l, lam_l = f[order].tolist(), cost[order].tolist(), cand_J[order].tolist(), lam_out.tolist()
+        phi_l, delta_l = np.angle(q_out).tolist(), delta[order].tolist()
+        size_l = [None] * len(order) if size_ratio is None else size_ratio[order].tolist()
         candidates = [
-            Candidate(
-                object=db.object_names[int(obj[i])],
-                object_index=int(obj[i]),
-                view=int(db.view_index[cand_rows[i]]),
-                score=float(f[i]),
-                cost=float(cost[i]),
-                J=float(cand_J[i]),
-                lambda_=float(lam_out[j]),
-                phi=float(np.angle(q[i])),
-                delta=float(delta[i]),
-                size_ratio=None if size_ratio is None else float(size_ratio[i]),
-                T_cam_obj=T[j],
-            )
-            for j, i in enumerate(order)
+            Candidate(names[obj_l[j]], obj_l[j], view_l[j], f_l[j], cost_l[j], J_l[j], lam_l[j], phi_l[j], delta_l[j],
+                      size_l[j], T[j])
+            for j in range(len(order))
         ]
         timer.lap("refine")
         return ViewResult(candidates, {}, self._ambiguous(candidates), timer.done(), scene=scene)
@@ -290,13 +295,20 @@ class SingleViewRecognizer:
         rank[order] = np.arange(len(objects)) - first
         return ranked[rank < p.views_per_object][: p.max_pose_candidates]
 
-    def _working_subspace(self, moduli: np.ndarray) -> np.ndarray:
+    def _working_subspace(self, moduli: np.ndarray) -> list[tuple[int, int]]:
+        """Row spans [a, b) of the kept clusters (views are stored sorted by cluster), adjacent
+        clusters joined, so that identification reads slices of the database rather than copies."""
         db, p = self.db, self.params
         if not p.use_clusters or len(db.prototypes) <= 1:
-            return np.arange(len(db.view_object))
+            return [(0, len(db.view_object))]
         kept = discriminate(modulus_features(moduli), db.prototypes, db.radii, p.epsilon)
-        starts, ends = db.cluster_start[kept], db.cluster_start[kept + 1]
-        return np.concatenate([np.arange(s, e) for s, e in zip(starts, ends, strict=False)])
+        spans: list[tuple[int, int]] = []
+        for a, b in zip(db.cluster_start[kept].tolist(), db.cluster_start[kept + 1].tolist(), strict=True):
+            if spans and spans[-1][1] == a:
+                spans[-1] = (spans[-1][0], b)
+            elif b > a:
+                spans.append((a, b))
+        return spans or [(0, 0)]
 
     def _refine(
         self,
@@ -317,36 +329,40 @@ class SingleViewRecognizer:
         covers the neighbours of every pick.
         """
         db = self.db
-        groups = []
-        for j in picks:
-            o = int(db.view_object[rows[j]])
-            nb = db.neighbours[db.view_index[rows[j]]]
-            nb_rows = db.lookup[o, nb[nb >= 0]]
-            groups.append(nb_rows[nb_rows >= 0])
-        all_rows = np.concatenate(groups) if groups else np.zeros(0, np.int64)
-        if len(all_rows) == 0:
+        owner_rows = rows[picks]
+        o = db.view_object[owner_rows]
+        nb = db.neighbours[db.view_index[owner_rows]]  # (p, M), -1 padded
+        nb_rows = np.where(nb >= 0, db.lookup[o[:, None], np.maximum(nb, 0)], -1)
+        owner, slot = np.nonzero(nb_rows >= 0)
+        if len(owner) == 0:
             return
-        _, q_all, f_all = pose_search(Zh, db.S[all_rows], self.k_index, db.n_samples)
+        all_rows = nb_rows[owner, slot]
+        _, q_all, f_all = pose_search(Zh, db.S[all_rows], self.k_index, db.n_samples, db.energy[all_rows],
+                                      float(np.vdot(Zh, Zh).real))
         R_all = rot_z(np.angle(q_all)) @ self.R_dbcam_obj[db.view_index[all_rows]]
         cent_all = scene.Z[0] / db.n_samples - q_all * db.centroid[all_rows]
-        start = 0
-        for j, nb_rows in zip(picks, groups, strict=True):
-            sl = slice(start, start + len(nb_rows))
-            start += len(nb_rows)
-            R_nb, f, q = R_all[sl], f_all[sl], q_all[sl]
-            cos = (np.einsum("ij,nij->n", R[j], R_nb) - 1.0) / 2.0
-            close = cos > np.cos(np.radians(self.params.refine_max_angle_deg))
-            if not close.any():
-                continue
-            Rs = np.concatenate([R[j][None], R_nb[close]])
-            fs = np.concatenate([[f0[j]], f[close]])
-            lams = np.concatenate([[lam[j]], np.abs(q[close])])
-            cents = np.concatenate([[centre[j]], cent_all[sl][close]])
-            # Inverse-residual weights: a neighbour that fits as well as the best counts as much.
-            w = 1.0 / np.maximum(fs, 1e-9)
-            w = np.where(fs <= 2.0 * f0[j] + 1e-6, w, 0.0)
-            w /= w.sum()
-            R[j], lam[j], centre[j] = chordal_mean(Rs, w), float(w @ lams), complex(w @ cents)
+        j = picks[owner]
+        cos = (np.einsum("nij,nij->n", R[j], R_all) - 1.0) / 2.0
+        # Inverse-residual weights: a neighbour that fits as well as the best counts as much.
+        # Neighbours far away in pose, or fitting much worse than the pick, count for nothing.
+        use = (cos > np.cos(np.radians(self.params.refine_max_angle_deg))) & (f_all <= 2.0 * f0[j] + 1e-6)
+        w_nb = np.where(use, 1.0 / np.maximum(f_all, 1e-9), 0.0)
+        w_pick = 1.0 / np.maximum(f0[picks], 1e-9)
+        n_picks = len(picks)
+        total = w_pick + np.bincount(owner, w_nb, minlength=n_picks)
+        blended = np.bincount(owner, use, minlength=n_picks) > 0
+        if not blended.any():
+            return
+        lam_sum = w_pick * lam[picks] + np.bincount(owner, w_nb * np.abs(q_all), minlength=n_picks)
+        cent_sum = w_pick * centre[picks] + (np.bincount(owner, w_nb * cent_all.real, minlength=n_picks)
+                                            + 1j * np.bincount(owner, w_nb * cent_all.imag, minlength=n_picks))
+        M = w_pick[:, None, None] * R[picks]
+        np.add.at(M, owner, w_nb[:, None, None] * R_all)
+        # One batched projection: the weighted chordal mean of each pick's rotations.
+        keep = picks[blended]
+        R[keep] = project_to_rotation(M[blended] / total[blended, None, None])
+        lam[keep] = (lam_sum / total)[blended]
+        centre[keep] = (cent_sum / total)[blended]
 
     def _poses(
         self, R_cam_vcam: np.ndarray, R_vcam_obj: np.ndarray, lam: np.ndarray, centre: np.ndarray, obj: np.ndarray
@@ -362,7 +378,8 @@ class SingleViewRecognizer:
         R_vcam_lcam = rotations_from_z(rays)
         R = R_cam_vcam @ R_vcam_lcam @ R_vcam_obj
         t = (depth[:, None] * rays) @ R_cam_vcam.T
-        T = np.tile(np.eye(4), (len(obj), 1, 1))
+        T = np.zeros((len(obj), 4, 4))
+        T[:, 3, 3] = 1.0
         T[:, :3, :3] = R
         # Own frame = centred frame shifted by the centre: T_cam_obj = T_cam_centred @ T(-centre).
         T[:, :3, 3] = t - np.einsum("mij,mj->mi", R, self.centres[obj])
@@ -373,6 +390,7 @@ class SingleViewRecognizer:
             return True
         if len(candidates) <= 1:
             return False
-        R0 = candidates[0].T_cam_obj[:3, :3]
-        return any(rotation_angle_deg(R0, c.T_cam_obj[:3, :3]) > self.params.pose_class_deg for c in candidates[1:])
+        R = np.stack([c.T_cam_obj[:3, :3] for c in candidates])
+        cos = (np.einsum("ij,nij->n", R[0], R[1:]) - 1.0) / 2.0
+        return bool((cos < np.cos(np.radians(self.params.pose_class_deg))).any())
 

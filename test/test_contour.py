@@ -10,6 +10,7 @@ from fd_active_recog.contour import (
     extract_contour,
     resample_closed,
     segment,
+    segment_roi,
     validate_image,
 )
 from fd_active_recog.errors import ConfigError, ImageError
@@ -103,3 +104,16 @@ def test_table_and_void_beyond_it_are_both_background():
     assert c.usable and not c.touches_border
     assert np.abs(c.points.mean(axis=0) - [320, 300]).max() < 2
     assert c.area_px == pytest.approx(np.pi * 70**2, rel=0.05)
+
+
+def test_thin_part_missed_by_the_sparse_pass_is_kept():
+    # A 3-pixel bar on rows 241-243 and columns 4k+1.. lies between the every-fourth-pixel samples
+    # of the coarse pass, and reaches 60 pixels past the disc: the box must grow to take it in.
+    img = np.full((480, 640, 3), (30, 30, 40), np.uint8)
+    cv2.circle(img, (320, 240), 60, (200, 150, 90), -1)
+    img[241:244, 370:441] = (200, 150, 90)
+    mask, (r0, r1, c0, c1) = segment_roi(img)
+    assert mask[241:244, 370:441].all()
+    assert c1 >= 441
+    c = extract_contour(img)
+    assert c.polygon[:, 0].max() > 439
