@@ -40,6 +40,9 @@ def evaluate(db, images, symmetric, params: RecognizerParams, use_distance: bool
     stage_ms: dict[str, list[float]] = {}
     by_name = {ti.model.name: ti.model for ti in images}
     miss_ious: list[float] = []  # how well each wrong top-1 answer explains the true silhouette
+    for ti in images[:10]:
+        # Warm-up, untimed: a running node is past its first calls (imports, caches, allocator).
+        rec.recognize(ti.scene.image, CAMERA, ti.distance if use_distance else None)
     for ti in images:
         scene, m = ti.scene, ti.model
         r = rec.recognize(scene.image, CAMERA, ti.distance if use_distance else None)

@@ -87,8 +87,10 @@ _NEIGHBOURHOOD = np.array([-1, 0, 1])
 
 def _peak(values: np.ndarray) -> np.ndarray:
     """Fractional argmax per row: a parabola through the best sample and its circular neighbours."""
+    m, n = values.shape
     best = np.argmax(values, axis=1)
-    p0, p1, p2 = np.take_along_axis(values, (best[:, None] + _NEIGHBOURHOOD) % values.shape[1], axis=1).T
+    flat = (best[:, None] + _NEIGHBOURHOOD) % n + (n * np.arange(m))[:, None]
+    p0, p1, p2 = values.ravel()[flat].T
     # At a maximum the curvature is <= 0; a flat top (0) gets no fractional part.
     curvature = p0 - 2 * p1 + p2
     frac = 0.5 * (p0 - p2) / np.where(curvature < 0, curvature, -np.inf)
