@@ -172,20 +172,6 @@ def _border(img: np.ndarray) -> np.ndarray:
     return strip[None]
 
 
-def _half_size_border(img: np.ndarray) -> np.ndarray:
-    """_border of the image at half size (area averaging), from the outer two rows and columns
-    alone: the background model keeps its half-size calibration without a full-image pass."""
-    h, w = img.shape[:2]
-
-    def area(strip: np.ndarray, size: tuple[int, int]) -> np.ndarray:
-        out = cv2.resize(np.ascontiguousarray(strip), size, interpolation=cv2.INTER_AREA)
-        return out.reshape(-1, *img.shape[2:])
-
-    strip = np.concatenate([area(img[:2], (w // 2, 1)), area(img[-2:], (w // 2, 1)),
-                            area(img[:, :2], (1, h // 2)), area(img[:, -2:], (1, h // 2))])
-    return strip[None]
-
-
 def _threshold(score: np.ndarray, border_score: np.ndarray, params: SegmentationParams) -> tuple[float, float]:
     """(edge, fill) thresholds. The edge threshold (Otsu, never below min_contrast) puts the
     outline at about half the contrast. The fill threshold is lower, bounded by the background's
@@ -235,11 +221,11 @@ def _blur(img: np.ndarray, params: SegmentationParams) -> np.ndarray:
 def segment_roi(image: np.ndarray, params: SegmentationParams = SegmentationParams()) -> tuple[np.ndarray, tuple]:
     """Binary object mask (H, W) uint8 and the box (r0, r1, c0, c1) outside which it is empty.
 
-    Coarse to fine: the background model and the fill threshold come from the border of the
-    half-size image (area averaging filters it as much as the blur filters the full one), Otsu's
-    threshold and the object's bounding box from every fourth pixel; the mask is then made at full
+    Coarse to fine: a quarter-size image of 2x2 block averages (filtered about as much as the
+    blur filters the full one) gives the background model and the fill threshold from its
+    border, Otsu's threshold and the object's bounding box; the mask is then made at full
     resolution inside that box only, so the cost follows the object rather than the image. A
-    mask that reaches the box's edge inside the image (a thin part the sparse pass missed) grows
+    mask that reaches the box's edge inside the image (a thin part the coarse pass missed) grows
     the box and is made again.
     """
     img = validate_image(image)
@@ -248,13 +234,13 @@ def segment_roi(image: np.ndarray, params: SegmentationParams = SegmentationPara
         score_fn = _score_function(_border(img)[0], params)
         score = score_fn(_blur(img, params))
         return _mask(score, _threshold(score, _border(score), params), params), (0, h, 0, w)
-    half_border = _half_size_border(img)
-    score_fn = _score_function(half_border[0], params)
-    # Every fourth pixel of every fourth row: the only pass over the whole image reads a quarter
-    # of it. The pass only sets Otsu's threshold and bounds the box, which noise barely moves.
-    quarter = cv2.resize(img, (w // 4, h // 4), interpolation=cv2.INTER_NEAREST)
+    # Linear interpolation at a quarter averages 2x2 blocks (rows 4i+1, 4i+2): as filtered as a
+    # half-size image, at half the memory traffic of an area average over the whole image.
+    quarter = cv2.resize(img, (w // 4, h // 4), interpolation=cv2.INTER_LINEAR)
+    quarter_border = _border(quarter)
+    score_fn = _score_function(quarter_border[0], params)
     quarter_score = score_fn(quarter)
-    threshold = _threshold(quarter_score, score_fn(half_border), params)
+    threshold = _threshold(quarter_score, score_fn(quarter_border), params)
     # The box only bounds the fine pass: a plain low threshold errs on the large side, which
     # costs time but never clips a thin part the opening would have removed.
     _, coarse = cv2.threshold(quarter_score, min(threshold), 1, cv2.THRESH_BINARY)
