@@ -15,3 +15,4 @@ recognizer:
     settle_rotation_deg: 0.5
     pair_tolerance: 0.001     # s between an image's stamp and its camera pose's stamp
     refine_pose: true         # refine the final pose on the seen silhouettes (meshes from the database)
+    reliable: false           # reliable sensor subscriptions (lossless from `bag play`; only reliable publishers match)

@@ -210,7 +210,9 @@ def test_record_an_episode_then_recognise_offline_and_replay_live(ros, world):  
     # (b) live replay into a fresh recognizer (the camera is gone): same object again
     for proc, _ in list(ros.procs):
         ros.stop(proc)
-    recognizer(ros, world)
+    # Reliable subscriptions: best effort lost most replayed 900 kB images when the whole suite
+    # loaded the machine ("images buffered: 1, poses: 15" within image_timeout).
+    recognizer(ros, world, "-p", "reliable:=true")
     # Half speed: a loaded machine (the whole suite on 2 cores) must not make the subscriber miss frames.
     # Looped: the bag cannot obey this recognizer's requests, so a slow step could otherwise wait
     # past the end of the bag for a camera that never settles again.

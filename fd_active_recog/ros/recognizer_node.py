@@ -56,6 +56,10 @@ class RecognizerNode(Node):
         self.declare_parameter("settle_rotation_deg", 0.5)
         self.declare_parameter("pair_tolerance", 0.001)  # s between image and pose stamps
         self.declare_parameter("refine_pose", True)
+        # Reliable sensor subscriptions: nothing lost from a reliable source such as `bag play`,
+        # where best effort drops large images over loopback DDS under load; then only reliable
+        # publishers match.
+        self.declare_parameter("reliable", False)
 
         sensors = MutuallyExclusiveCallbackGroup()
         # Reentrant: a second trigger must run (and be refused) while an episode holds the first.
@@ -65,11 +69,12 @@ class RecognizerNode(Node):
         self._images: deque = deque(maxlen=30)
         self._poses: deque = deque(maxlen=300)
         self._camera_info: CameraInfo | None = None
-        self.create_subscription(Image, "camera/image_raw", self._on_image, SENSOR, callback_group=sensors)
-        self.create_subscription(CompressedImage, "camera/image_raw/compressed", self._on_image, SENSOR,
+        sensor_qos = COMMAND if bool(self.get_parameter("reliable").value) else SENSOR
+        self.create_subscription(Image, "camera/image_raw", self._on_image, sensor_qos, callback_group=sensors)
+        self.create_subscription(CompressedImage, "camera/image_raw/compressed", self._on_image, sensor_qos,
                                  callback_group=sensors)
-        self.create_subscription(CameraInfo, "camera/camera_info", self._on_info, SENSOR, callback_group=sensors)
-        self.create_subscription(PoseStamped, "camera/pose", self._on_pose, SENSOR, callback_group=sensors)
+        self.create_subscription(CameraInfo, "camera/camera_info", self._on_info, sensor_qos, callback_group=sensors)
+        self.create_subscription(PoseStamped, "camera/pose", self._on_pose, sensor_qos, callback_group=sensors)
         self.next_view_pub = self.create_publisher(PoseStamped, "next_view", COMMAND)
         self.object_pose_pub = self.create_publisher(PoseStamped, "~/object_pose", COMMAND)
         self.hypotheses_pub = self.create_publisher(MarkerArray, "~/hypotheses", COMMAND)
