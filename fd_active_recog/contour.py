@@ -127,7 +127,7 @@ def background_modes(border: np.ndarray, min_contrast: float, max_modes: int = 3
     median = channel_median(border) if border.dtype == np.uint8 else np.median(border, axis=0)
     # Twice the distance in int16: exact for half-integer medians, and far cheaper than floats.
     twice = np.abs(border.astype(np.int16) * 2 - np.rint(2 * median).astype(np.int16))
-    spread = twice[:, 0] if twice.shape[1] == 1 else np.maximum.reduce([twice[:, c] for c in range(twice.shape[1])])
+    spread = np.maximum.reduce(list(twice.T))  # per-column maxima: a reduction along axis 1 is slow
     if np.count_nonzero(spread < 2 * min_contrast) >= 0.95 * len(border):
         return [median]
     samples = border.astype(np.float32)

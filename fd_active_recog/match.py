@@ -39,6 +39,8 @@ def identify(
 class _Layout:
     """Constants of a kept-coefficient layout (one per database): slices and signed frequencies."""
 
+    k_index: np.ndarray
+    n: int
     K: int
     contiguous: bool  # k = 1..K then N-K..N-1, the layout of every database
     k_abs: np.ndarray
@@ -54,26 +56,26 @@ def _layout_of(k_bytes: bytes, n: int) -> _Layout:
     # Fractional shifts need signed frequencies: N-k is frequency -k, not N-k.
     k_signed = np.where(k_index > n // 2, k_index - n, k_index)
     k_abs = np.abs(k_signed)
-    return _Layout(K, len(k_index) == 2 * K and np.array_equal(k_index, expected), k_abs, (k_signed < 0)[None, :],
-                   int(k_abs.max()))
+    return _Layout(k_index, n, K, len(k_index) == 2 * K and np.array_equal(k_index, expected), k_abs,
+                   (k_signed < 0)[None, :], int(k_abs.max()))
 
 
 def _layout(k_index: np.ndarray, n: int) -> _Layout:
     return _layout_of(np.asarray(k_index, dtype=np.int64).tobytes(), n)
 
 
-def _correlation(Zh: np.ndarray, S: np.ndarray, k_index: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+def _correlation(Zh: np.ndarray, S: np.ndarray, layout: _Layout) -> tuple[np.ndarray, np.ndarray]:
     """B = conj(S_r) Zh on the kept frequencies, and P_r(delta)^* Zh for every integer shift."""
     B = np.conj(S) * Zh
+    n = layout.n
     # Double precision: the parabola through the peak needs it to place an exact shift to 1e-6.
     A = np.zeros((len(S), n), dtype=np.complex128)
-    layout = _layout(k_index, n)
     if layout.contiguous:
         # Two slice copies: numpy's fancy-index assignment into 2-D is an order of magnitude slower.
         A[:, 1 : layout.K + 1] = B[:, : layout.K]
         A[:, n - layout.K :] = B[:, layout.K :]
     else:
-        A[:, k_index] = B
+        A[:, layout.k_index] = B
     return B, np.fft.ifft(A, axis=1)
 
 
@@ -97,12 +99,11 @@ def _peak(values: np.ndarray) -> np.ndarray:
     return best + np.clip(frac, -0.5, 0.5)
 
 
-def _correlation_at(B: np.ndarray, k_index: np.ndarray, delta: np.ndarray, n: int) -> np.ndarray:
+def _correlation_at(B: np.ndarray, layout: _Layout, delta: np.ndarray) -> np.ndarray:
     """P_r(delta)^* Zh at fractional shifts, summed directly from B = conj(S_r) Zh."""
-    layout = _layout(k_index, n)
     # w^k by repeated multiplication: a running product is several times cheaper than exp per
     # term, and |w| = 1 makes w^-k the conjugate of w^k.
-    w = np.exp(2j * np.pi * np.asarray(delta, dtype=np.float64) / n)
+    w = np.exp(2j * np.pi * np.asarray(delta, dtype=np.float64) / layout.n)
     powers = np.empty((len(w), layout.k_max + 1), dtype=np.complex128)
     powers[:, 0] = 1.0
     powers[:, 1:] = w[:, None]
@@ -128,9 +129,10 @@ def pose_search(
         energy_S = np.sum(_power(S), axis=1)
     if energy_Z is None:
         energy_Z = float(np.sum(_power(Zh)))
-    B, corr = _correlation(Zh, S, k_index, n)
+    layout = _layout(k_index, n)
+    B, corr = _correlation(Zh, S, layout)
     delta = _peak(_power(corr))
-    c = _correlation_at(B, k_index, delta, n)
+    c = _correlation_at(B, layout, delta)
     q = c / energy_S
     f = np.clip(1.0 - np.abs(c) ** 2 / (energy_S * energy_Z), 0.0, None)
     return delta, q, f
@@ -147,10 +149,11 @@ def constrained_fit(
     S = np.atleast_2d(S).astype(np.complex128)
     energy_S = np.sum(_power(S), axis=1)
     energy_Z = float(np.sum(_power(Zh)))
-    B, corr = _correlation(Zh, S, k_index, n)
+    layout = _layout(k_index, n)
+    B, corr = _correlation(Zh, S, layout)
     turn = np.exp(-1j * np.asarray(phi))[:, None]
     delta = _peak((turn * corr).real)
-    c = (turn[:, 0] * _correlation_at(B, k_index, delta, n)).real
+    c = (turn[:, 0] * _correlation_at(B, layout, delta)).real
     c = np.maximum(c, 0.0)
     return delta, c / energy_S, np.clip(1.0 - c**2 / (energy_S * energy_Z), 0.0, None)
 

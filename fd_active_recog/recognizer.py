@@ -264,8 +264,8 @@ class SingleViewRecognizer:
         if p.refine:
             # The best view of each of the leading objects is blended with its neighbours.
             _, first = np.unique(obj[order], return_index=True)
-            self._refine(np.sort(first)[: p.refine_objects], rows_out, f[order], Zh, scene, R_vcam_obj, lam_out,
-                         centre_out)
+            self._refine(np.sort(first)[: p.refine_objects], rows_out, f[order], Zh, energy_Z, scene, R_vcam_obj,
+                         lam_out, centre_out)
         T = self._poses(scene.R_cam_vcam, R_vcam_obj, lam_out, centre_out, obj[order])
         names = db.object_names
         # One conversion per array, then plain Python: per-element float() on numpy scalars is slower.
@@ -316,6 +316,7 @@ class SingleViewRecognizer:
         rows: np.ndarray,
         f0: np.ndarray,
         Zh: np.ndarray,
+        energy_Z: float,
         scene: SceneContour,
         R: np.ndarray,
         lam: np.ndarray,
@@ -337,8 +338,7 @@ class SingleViewRecognizer:
         if len(owner) == 0:
             return
         all_rows = nb_rows[owner, slot]
-        _, q_all, f_all = pose_search(Zh, db.S[all_rows], self.k_index, db.n_samples, db.energy[all_rows],
-                                      float(np.vdot(Zh, Zh).real))
+        _, q_all, f_all = pose_search(Zh, db.S[all_rows], self.k_index, db.n_samples, db.energy[all_rows], energy_Z)
         R_all = rot_z(np.angle(q_all)) @ self.R_dbcam_obj[db.view_index[all_rows]]
         cent_all = scene.Z[0] / db.n_samples - q_all * db.centroid[all_rows]
         j = picks[owner]

@@ -106,14 +106,16 @@ def test_table_and_void_beyond_it_are_both_background():
     assert c.area_px == pytest.approx(np.pi * 70**2, rel=0.05)
 
 
-def test_thin_part_missed_by_the_sparse_pass_is_kept():
-    # A 3-pixel bar on rows 241-243 and columns 4k+1.. lies between the every-fourth-pixel samples
-    # of the coarse pass, and reaches 60 pixels past the disc: the box must grow to take it in.
+def test_thin_part_missed_by_the_coarse_pass_is_kept():
+    # The coarse pass averages rows 4i+1 and 4i+2. A faint 3-pixel bar on rows 243-245 shows there
+    # only in rows 245/246, at half its contrast of 36: below the threshold of 20, so the coarse
+    # box ends at the disc. At full resolution the bar is object and reaches 60 pixels past the
+    # disc: the box must grow to take it in.
     img = np.full((480, 640, 3), (30, 30, 40), np.uint8)
-    cv2.circle(img, (320, 240), 60, (200, 150, 90), -1)
-    img[241:244, 370:441] = (200, 150, 90)
+    cv2.circle(img, (320, 240), 60, (66, 66, 76), -1)
+    img[243:246, 370:443] = (66, 66, 76)  # two columns more: blur and opening round the tip
     mask, (r0, r1, c0, c1) = segment_roi(img)
-    assert mask[241:244, 370:441].all()
+    assert mask[243:246, 370:441].all()
     assert c1 >= 441
     c = extract_contour(img)
     assert c.polygon[:, 0].max() > 439
