@@ -136,6 +136,14 @@ def main() -> None:
           f"total_ms_med {no_refine['total_ms_med']:.3f}")
     everything["no_refine"] = no_refine
 
+    # When the camera-object distance is known (an arm aimed at a known workspace point), the
+    # size cue also separates look-alikes of different sizes.
+    sized = evaluate(get_database(config, 320, 0.05)[0], images, symmetric, RecognizerParams(), use_distance=True)
+    print(f"320 views chi 0.05 with the size cue (--distance): top1 {sized['top1']:.4f} "
+          f"misses {sized['misses']} recall {sized['recall']:.4f} set_median {sized['set_median']:g} "
+          f"total_ms_med {sized['total_ms_med']:.3f}")
+    everything["size_cue_default_objects"] = sized
+
     if not args.skip_size_set:
         size_config = ROOT / "config" / "size_set.yaml"
         size_models, _ = load_objects_config(size_config)

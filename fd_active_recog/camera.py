@@ -13,6 +13,7 @@ from .errors import CameraInfoError
 from .yamlfile import read_yaml
 
 SUPPORTED_DISTORTION = ("plumb_bob", "rational_polynomial", "none", "")
+DISTORTION_COUNTS = (0, 4, 5, 8, 12, 14)  # what cv2.undistortPoints accepts
 
 
 @dataclass(frozen=True)
@@ -31,13 +32,22 @@ class CameraIntrinsics:
     def __post_init__(self) -> None:
         if self.width <= 0 or self.height <= 0:
             raise CameraInfoError(f"image size must be positive, got {self.width}x{self.height}")
-        if not (self.fx > 0 and self.fy > 0 and np.isfinite([self.fx, self.fy, self.cx, self.cy]).all()):
+        if not (self.fx > 0 and self.fy > 0 and np.isfinite([self.fx, self.fy]).all()):
             raise CameraInfoError(f"focal lengths must be positive and finite, got fx={self.fx} fy={self.fy}")
+        if not np.isfinite([self.cx, self.cy]).all():
+            raise CameraInfoError(f"principal point must be finite, got cx={self.cx} cy={self.cy}")
         if self.distortion_model not in SUPPORTED_DISTORTION:
             raise CameraInfoError(
                 f"distortion model {self.distortion_model!r} is not supported (use one of plumb_bob, "
                 "rational_polynomial or none)"
             )
+        if len(self.distortion) not in DISTORTION_COUNTS:
+            raise CameraInfoError(
+                f"{self.distortion_model or 'plumb_bob'} distortion needs 5 coefficients (rational_polynomial 8; "
+                f"OpenCV also takes 4, 12 or 14), got {len(self.distortion)}"
+            )
+        if not np.isfinite(self.distortion).all():
+            raise CameraInfoError(f"distortion coefficients must be finite, got {list(self.distortion)}")
 
     @property
     def K(self) -> np.ndarray:
@@ -97,26 +107,65 @@ def _matrix(doc: dict, key: str, rows: int, cols: int) -> np.ndarray:
         raise CameraInfoError(f"camera_info: '{key}' must hold {rows}x{cols} numbers ({exc})") from None
 
 
+def _integer(value, what: str) -> int:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise CameraInfoError(f"camera_info: {what} must be a whole number, got {value!r}") from None
+    if not number.is_integer():
+        raise CameraInfoError(f"camera_info: {what} must be a whole number, got {value!r}")
+    return int(number)
+
+
+def _binning_and_roi(doc: dict) -> tuple[int, int, dict]:
+    """ROS binning (0 counts as 1) and region of interest (all zero: the full image)."""
+    bx = _integer(doc.get("binning_x", 0) or 0, "binning_x")
+    by = _integer(doc.get("binning_y", 0) or 0, "binning_y")
+    if bx < 0 or by < 0:
+        raise CameraInfoError(f"camera_info: binning must be >= 0, got {bx}x{by}")
+    roi = doc.get("roi") or {}
+    if not isinstance(roi, dict):
+        raise CameraInfoError("camera_info: 'roi' must be a mapping")
+    roi = {k: _integer(roi.get(k, 0) or 0, f"roi.{k}") for k in ("x_offset", "y_offset", "width", "height")}
+    return max(bx, 1), max(by, 1), roi
+
+
 def intrinsics_from_dict(doc: dict) -> CameraIntrinsics:
-    """Intrinsics from a parsed camera_info document (ROS YAML keys, or sensor_msgs field names)."""
+    """Intrinsics from a parsed camera_info document (ROS YAML keys, or sensor_msgs field names).
+
+    K and D describe the full-resolution raw image; binning and a region of interest, when the
+    document has them, give the intrinsics of the image actually sent.
+    """
     if not isinstance(doc, dict):
         raise CameraInfoError("camera_info must be a YAML mapping")
     width = doc.get("image_width", doc.get("width"))
     height = doc.get("image_height", doc.get("height"))
     if width is None or height is None:
         raise CameraInfoError("camera_info lacks image_width/image_height")
+    width, height = _integer(width, "image_width"), _integer(height, "image_height")
     K = _matrix(doc, "camera_matrix" if "camera_matrix" in doc else "k", 3, 3)
+    if not (K[0, 0] > 0 and K[1, 1] > 0):
+        raise CameraInfoError(f"focal lengths must be positive and finite, got fx={K[0, 0]} fy={K[1, 1]} "
+                              "(an uncalibrated camera sends zeros)")
+    if not np.allclose(K[2], [0.0, 0.0, 1.0]) or K[1, 0] != 0.0:
+        raise CameraInfoError(f"camera_info: camera matrix must be [[fx, s, cx], [0, fy, cy], [0, 0, 1]], got "
+                              f"{K.tolist()}")
+    if abs(K[0, 1]) > 1e-9 * max(abs(K[0, 0]), 1.0):
+        raise CameraInfoError(f"camera_info: a skewed camera matrix (K[0][1] = {K[0, 1]}) is not supported")
     dist_doc = doc.get("distortion_coefficients", doc.get("d", []))
     dist = dist_doc.get("data", []) if isinstance(dist_doc, dict) else dist_doc
     model = doc.get("distortion_model", "plumb_bob") or "plumb_bob"
+    bx, by, roi = _binning_and_roi(doc)
+    if roi["width"] and roi["height"]:
+        width, height = roi["width"], roi["height"]
     try:
         return CameraIntrinsics(
-            width=int(width),
-            height=int(height),
-            fx=float(K[0, 0]),
-            fy=float(K[1, 1]),
-            cx=float(K[0, 2]),
-            cy=float(K[1, 2]),
+            width=width // bx,
+            height=height // by,
+            fx=float(K[0, 0]) / bx,
+            fy=float(K[1, 1]) / by,
+            cx=(float(K[0, 2]) - roi["x_offset"]) / bx,
+            cy=(float(K[1, 2]) - roi["y_offset"]) / by,
             distortion_model=str(model),
             distortion=tuple(float(c) for c in (dist or [])),
         )

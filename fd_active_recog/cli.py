@@ -13,15 +13,44 @@ import cv2
 import numpy as np
 
 from .camera import intrinsics_for_fov, load_camera_info
-from .contour import validate_image
+from .contour import ContourResult, validate_image
 from .database import BuildSettings, Database, build_database, load_database
 from .errors import ConfigError, FdError, ImageError
 from .models import ObjectModel, load_mesh_model, load_objects_config
-from .recognizer import RecognizerParams, SingleViewRecognizer
+from .recognizer import RecognizerParams, SingleViewRecognizer, ViewResult
 from .viewsphere import view_sphere_for_count
-from .yamlfile import read_yaml
+from .yamlfile import params_from_mapping, read_yaml
 
 PACKAGE_ROOT = Path(__file__).resolve().parent.parent
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """Usage errors in the package's error format: one line on stderr, exit status 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        """Print `fd-active-recog: error: ...` and exit 2."""
+        where = self.prog.removeprefix("fd-active-recog").strip()
+        print(f"fd-active-recog: error: {where + ': ' if where else ''}{message} (see --help)", file=sys.stderr)
+        sys.exit(2)
+
+
+def _number(kind: type, low: float, low_ok: bool, what: str):
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
+        if not (np.isfinite(value) and (value >= low if low_ok else value > low)):
+            raise argparse.ArgumentTypeError(f"must be {what}, got {text}")
+        return value
+
+    return parse
+
+
+positive_int = _number(int, 0, False, "a positive integer")
+nonnegative_int = _number(int, 0, True, "an integer >= 0")
+positive_float = _number(float, 0.0, False, "a positive finite number")
+nonnegative_float = _number(float, 0.0, True, "a finite number >= 0")
 
 
 def default_config_path() -> Path:
@@ -61,10 +90,7 @@ def _settings_from(args: argparse.Namespace, defaults: dict) -> BuildSettings:
         if value is not None:
             merged[key] = value
     merged.pop("views", None)
-    try:
-        return BuildSettings(**merged)
-    except TypeError as exc:
-        raise ConfigError(f"unknown database setting: {exc}") from None
+    return params_from_mapping(BuildSettings, merged, "database")
 
 
 def load_models(args: argparse.Namespace) -> tuple[list[ObjectModel], dict]:
@@ -82,10 +108,27 @@ def load_models(args: argparse.Namespace) -> tuple[list[ObjectModel], dict]:
     return models, {}
 
 
+def warn_about_scale(models: list[ObjectModel], largest: float = 5.0) -> None:
+    """Meshes are in metres; one many metres across is most likely in millimetres."""
+    for m in models:
+        size = float(np.max(m.extents))
+        if size > largest:
+            print(f"fd-active-recog: warning: {m.name} is {size:.4g} m across; meshes are read in metres "
+                  "(for a file in millimetres use --config with 'scale: 0.001')", file=sys.stderr)
+
+
+def config_views(defaults: dict) -> int:
+    """The `views` of a config's database block (320 when absent)."""
+    views = defaults.get("views", 320)
+    if isinstance(views, bool) or not isinstance(views, int) or views < 1:
+        raise ConfigError(f"database.views must be a positive whole number, got {views!r}")
+    return views
+
+
 def build_or_reuse(config: Path, out: Path, views: int | None = None, progress: bool = True) -> Database:
     """Database of a config file, rebuilt only when the objects or settings changed."""
     models, defaults = load_objects_config(config)
-    views = views or int(defaults.get("views", 320))
+    views = views or config_views(defaults)
     settings = _settings_from(argparse.Namespace(), defaults)
     if out.is_file():
         try:
@@ -102,17 +145,52 @@ def build_or_reuse(config: Path, out: Path, views: int | None = None, progress: 
     return db
 
 
+def check_output_file(out: Path, inputs: list[str]) -> None:
+    """Refuse, before any rendering, a database target that cannot be written or must not be
+    overwritten (a folder, an input mesh, another kind of file)."""
+    if out.is_dir():
+        raise ConfigError(f"--out {out} is a folder; give a file name such as {out / 'objects.npz'}")
+    if any(out.resolve() == Path(m).resolve() for m in inputs):
+        raise ConfigError(f"--out {out} is one of the input meshes")
+    if out.exists() and out.suffix != ".npz" and not _is_database_file(out):
+        raise ConfigError(f"--out {out} exists and is not a database (.npz): refusing to overwrite it")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"cannot create the folder of --out {out}: {exc.strerror or exc}") from None
+    if not os.access(out.parent, os.W_OK):
+        raise ConfigError(f"cannot write to {out.parent}")
+
+
+def _is_database_file(path: Path) -> bool:
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as z:
+            return "manifest.npy" in z.namelist()
+    except (OSError, zipfile.BadZipFile):
+        return False
+
+
+def save_database(db: Database, out: Path) -> None:
+    """Save, turning a failed write (disk full, permissions) into a one-line error."""
+    try:
+        db.save(out)
+    except OSError as exc:
+        raise ConfigError(f"cannot write {out}: {exc.strerror or exc} (any old file there is kept)") from None
+
+
 def cmd_build_db(args: argparse.Namespace) -> int:
     """Build a database file from meshes."""
+    check_output_file(args.out, args.meshes + ([args.config] if args.config else []))
     models, defaults = load_models(args)
-    views = args.views or int(defaults.get("views", 320))
+    warn_about_scale(models)
+    views = args.views if args.views is not None else config_views(defaults)
     sphere = view_sphere_for_count(views)
     settings = _settings_from(args, defaults)
     t0 = time.perf_counter()
-    if args.workers < 1:
-        raise ConfigError(f"--workers must be >= 1, got {args.workers}")
     db = build_database(models, sphere, settings, progress=not args.quiet, workers=args.workers)
-    db.save(args.out)
+    save_database(db, args.out)
     elapsed = time.perf_counter() - t0
     summary = {
         "database": str(args.out),
@@ -148,11 +226,10 @@ def cmd_recognize(args: argparse.Namespace) -> int:
     params = load_recognizer_params(args.params)
     if args.no_clusters:
         params = RecognizerParams(**{**params.__dict__, "use_clusters": False})
-    if args.distance is not None and not args.distance > 0:
-        raise ConfigError(f"--distance must be positive, got {args.distance}")
     recognizer = SingleViewRecognizer(db, params)
     failures = 0
     for path in args.images:
+        t0 = time.perf_counter()
         try:
             image = read_image(path)
             if image.shape[:2] != (camera.height, camera.width):
@@ -163,26 +240,35 @@ def cmd_recognize(args: argparse.Namespace) -> int:
             out = recognizer.recognize(image, camera, args.distance).to_json()
         except ImageError as exc:
             failures += 1
-            out = {"candidates": [], "objects": [], "ambiguous": False, "flags": {}, "error": str(exc)}
+            # The same keys as every other line, so that a reader needs no special case.
+            ms = {"total": round((time.perf_counter() - t0) * 1e3, 4)}
+            out = ViewResult([], ContourResult(None).flags(), False, ms, error=str(exc)).to_json()
         print(json.dumps({"image": str(path), **out}), flush=True)
     return 1 if failures else 0
 
 
 def cmd_render_scenes(args: argparse.Namespace) -> int:
     """Render test images of known objects in random poses, with ground truth."""
-    from .scenes import SceneRenderer, random_pose
+    from .scenes import SceneRenderer, distance_range_for, random_pose
 
     models, _ = load_models(args)
     camera = intrinsics_for_fov(args.width, args.height, args.hfov)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out} is a file; render-scenes writes a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"cannot create --out {out}: {exc.strerror or exc}") from None
     camera.save_yaml(out / "camera_info.yaml")
     rng = np.random.default_rng(args.seed)
     renderer = SceneRenderer(camera)
     truth = []
     for i in range(args.count):
         model = models[i % len(models)]
-        scene = renderer.render(model, random_pose(rng, camera), rng, noise_sigma=args.noise)
+        # Distances follow the object's size: a crate and a screw both fill a fair part of the image.
+        T = random_pose(rng, camera, distance_range_for(model.radius, camera))
+        scene = renderer.render(model, T, rng, noise_sigma=args.noise)
         name = f"{i:04d}_{model.name}.png"
         cv2.imwrite(str(out / name), cv2.cvtColor(scene.image, cv2.COLOR_RGB2BGR))
         truth.append({"image": name, "object": model.name, "T_cam_obj": scene.T_cam_obj.tolist()})
@@ -337,7 +423,7 @@ def cmd_bag(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """Argument parser of every sub-command."""
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="fd-active-recog",
         description="Recognise known 3D objects and their 6-DoF pose from camera silhouettes "
         "(Fourier descriptors on a view-sphere database).",
@@ -351,14 +437,16 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("build-db", help="render meshes from a view sphere into a database file")
     add_model_args(b)
     b.add_argument("--out", required=True, type=Path, help="database file to write (.npz)")
-    b.add_argument("--views", type=int, help="viewpoints per object: 80 or 320 (faces), 42, 162, 642 ... (default 320)")
-    b.add_argument("--chi", type=float, help="descriptor reduction threshold, render pixels (default 0.05)")
-    b.add_argument("--clusters", type=int, help="k-means clusters (default 50)")
-    b.add_argument("--distance", type=float, help="render distance in metres (default 0.5)")
-    b.add_argument("--image-size", type=int, help="render image size in pixels (default 400)")
-    b.add_argument("--n-samples", type=int, help="contour samples N, a power of two (default 512)")
-    b.add_argument("--seed", type=int, help="k-means seed (default 0)")
-    b.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="render processes (default: all cores)")
+    b.add_argument("--views", type=positive_int,
+                   help="viewpoints per object: 80 or 320 (faces), 42, 162, 642 ... (default 320)")
+    b.add_argument("--chi", type=positive_float, help="descriptor reduction threshold, render pixels (default 0.05)")
+    b.add_argument("--clusters", type=positive_int, help="k-means clusters (default 50)")
+    b.add_argument("--distance", type=positive_float, help="render distance in metres (default 0.5)")
+    b.add_argument("--image-size", type=positive_int, help="render image size in pixels (default 400)")
+    b.add_argument("--n-samples", type=positive_int, help="contour samples N, a power of two (default 512)")
+    b.add_argument("--seed", type=nonnegative_int, help="k-means seed (default 0)")
+    b.add_argument("--workers", type=positive_int, default=os.cpu_count() or 1,
+                   help="render processes (default: all cores)")
     b.add_argument("--quiet", action="store_true", help="no progress bar")
     b.set_defaults(func=cmd_build_db)
 
@@ -366,7 +454,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("images", nargs="+", metavar="IMAGE")
     r.add_argument("--db", required=True, help="database file from build-db")
     r.add_argument("--camera-info", required=True, help="ROS camera_info YAML of the camera")
-    r.add_argument("--distance", type=float, help="camera to object-centre distance in metres: enables the size cue")
+    r.add_argument("--distance", type=positive_float,
+                   help="camera to object-centre distance in metres: enables the size cue")
     r.add_argument("--params", help="recognizer parameter YAML (see config/recognizer.yaml)")
     r.add_argument("--no-clusters", action="store_true", help="match against the whole database")
     r.set_defaults(func=cmd_recognize)
@@ -374,24 +463,24 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("render-scenes", help="render test images of objects in random poses, with ground truth")
     add_model_args(s)
     s.add_argument("--out", required=True, help="output folder")
-    s.add_argument("--count", type=int, default=20)
-    s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--width", type=int, default=640)
-    s.add_argument("--height", type=int, default=480)
-    s.add_argument("--hfov", type=float, default=60.0, help="horizontal field of view, degrees")
-    s.add_argument("--noise", type=float, default=3.0, help="sensor noise sigma, grey levels")
+    s.add_argument("--count", type=positive_int, default=20)
+    s.add_argument("--seed", type=nonnegative_int, default=0)
+    s.add_argument("--width", type=positive_int, default=640)
+    s.add_argument("--height", type=positive_int, default=480)
+    s.add_argument("--hfov", type=positive_float, default=60.0, help="horizontal field of view, degrees")
+    s.add_argument("--noise", type=nonnegative_float, default=3.0, help="sensor noise sigma, grey levels")
     s.set_defaults(func=cmd_render_scenes)
 
     m = sub.add_parser("simulate", help="offline active-recognition episodes with a virtual camera")
     m.add_argument("--db", help="database (default: the bundled objects, built or reused from the cache)")
     m.add_argument("--planner", choices=["nbv", "random", "fixed"], default="nbv")
-    m.add_argument("--trials", type=int, default=20)
-    m.add_argument("--seed", type=int, default=0)
+    m.add_argument("--trials", type=positive_int, default=20)
+    m.add_argument("--seed", type=nonnegative_int, default=0)
     m.add_argument("--json", action="store_true", help="one JSON line per episode before the summary line")
     m.add_argument("--params", help="active-recognition parameter YAML (see config/active.yaml)")
-    m.add_argument("--max-views", type=int, help="override the max_views stop rule")
+    m.add_argument("--max-views", type=positive_int, help="override the max_views stop rule")
     m.add_argument("--objects", nargs="+", help="only these objects of the database")
-    m.add_argument("--noise", type=float, default=3.0, help="sensor noise sigma, grey levels")
+    m.add_argument("--noise", type=nonnegative_float, default=3.0, help="sensor noise sigma, grey levels")
     m.set_defaults(func=cmd_simulate)
 
     bag = sub.add_parser("bag", help="record, play, inspect and recognise rosbag2 bags (MCAP or sqlite3)")
@@ -402,15 +491,15 @@ def build_parser() -> argparse.ArgumentParser:
     br.add_argument("--out", help="bag folder to create (default: fd_bag_<time>)")
     br.add_argument("--storage", choices=["mcap", "sqlite3"], default="mcap")
     br.add_argument("--topics", nargs="+", help="TOPIC or TOPIC:pkg/msg/Type (default: camera topics and outputs)")
-    br.add_argument("--segment-seconds", type=float, default=1.0,
+    br.add_argument("--segment-seconds", type=positive_float, default=1.0,
                     help="close a storage file this often, so a crash loses at most this much")
-    br.add_argument("--duration", type=float, help="stop after this many seconds (default: until Ctrl-C)")
+    br.add_argument("--duration", type=positive_float, help="stop after this many seconds (default: until Ctrl-C)")
     br.add_argument("--reliable", action="store_true",
                     help="reliable QoS on every topic (no drops; matches reliable publishers only)")
     bp = bag_sub.add_parser("play", help="publish a bag with its original timing")
     bp.add_argument("bag")
-    bp.add_argument("--rate", type=float, default=1.0)
-    bp.add_argument("--start-offset", type=float, default=0.0, help="seconds into the bag to start at")
+    bp.add_argument("--rate", type=positive_float, default=1.0)
+    bp.add_argument("--start-offset", type=nonnegative_float, default=0.0, help="seconds into the bag to start at")
     bp.add_argument("--loop", action="store_true")
     bp.add_argument("--topics", nargs="+", help="only these topics")
     bp.add_argument("--remap", nargs="+", help="OLD:=NEW topic names")
@@ -426,20 +515,23 @@ def build_parser() -> argparse.ArgumentParser:
 
     d = sub.add_parser("demo", help="one active-recognition episode: simulated arm + recognizer over ROS 2")
     d.add_argument("--config", help="objects YAML (default: the bundled config/objects.yaml)")
-    d.add_argument("--views", type=int, default=320)
+    d.add_argument("--views", type=positive_int, default=320)
     d.add_argument("--object", help="object to place (default: a random default object)")
-    d.add_argument("--seed", type=int, default=0, help="object choice, placement and noise")
+    d.add_argument("--seed", type=nonnegative_int, default=0, help="object choice, placement and noise")
     d.add_argument("--planner", choices=["nbv", "random", "fixed"], default="nbv")
     d.add_argument("--picture", help="where to write the episode picture (default: the cache folder)")
     d.add_argument("--offline", action="store_true", help="offline episodes with the virtual camera, no ROS")
-    d.add_argument("--count", type=int, default=19, help="episodes with --offline")
+    d.add_argument("--count", type=positive_int, default=19, help="episodes with --offline")
     d.set_defaults(func=cmd_demo)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: errors on bad input are one line on stderr and exit status 2."""
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # --help, or a usage error already printed as one line
+        return int(exc.code or 0)
     try:
         return int(args.func(args) or 0)
     except FdError as exc:
@@ -447,6 +539,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:
+        # The reader went away (`... | head -1`): stop quietly, as other command-line tools do.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
 
 
 if __name__ == "__main__":

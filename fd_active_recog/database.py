@@ -12,6 +12,7 @@ import functools
 import json
 import multiprocessing
 import os
+import stat
 import tempfile
 import time
 import warnings
@@ -100,6 +101,8 @@ class Database:
     def __post_init__(self) -> None:
         self.moduli = np.abs(self.S).astype(np.float32)
         self.energy = np.sum(self.moduli.astype(np.float64) ** 2, axis=1)
+        if not (self.energy > 0).all():
+            raise ValueError(f"{int(np.sum(~(self.energy > 0)))} views have an empty descriptor")
         self.unit_moduli = (self.moduli / np.sqrt(self.energy)[:, None]).astype(np.float32)
         self.lookup = np.full((len(self.object_names), len(self.directions)), -1, dtype=np.int64)
         self.lookup[self.view_object, self.view_index] = np.arange(len(self.view_object))
@@ -142,6 +145,9 @@ class Database:
         arrays["manifest"] = np.frombuffer(json.dumps(self.manifest).encode(), dtype=np.uint8)
         fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
         try:
+            # mkstemp makes the file private (0600); a database is shared like any file written
+            # with open(): keep the old file's mode, else the umask's.
+            os.chmod(tmp, stat.S_IMODE(target.stat().st_mode) if target.is_file() else 0o666 & ~_umask())
             with os.fdopen(fd, "wb") as fh:
                 np.savez(fh, **arrays)
                 fh.flush()
@@ -152,21 +158,33 @@ class Database:
             raise
 
 
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def load_database(path: str | Path) -> Database:
     """Read and validate a database file; any problem is a DatabaseError naming the file."""
     p = Path(path)
+    if p.is_dir():
+        raise DatabaseError(f"{p} is a folder, not a database file")
     if not p.is_file():
         raise DatabaseError(f"database not found: {p} (build one with 'fd-active-recog build-db')")
     try:
         with np.load(p, allow_pickle=False) as npz:
             if "manifest" not in npz.files:
                 raise DatabaseError(f"{p} is not an fd_active_recog database (no manifest)")
-            manifest = json.loads(npz["manifest"].tobytes().decode())
-            if manifest.get("format") != FORMAT_NAME:
+            raw = npz["manifest"]
+            if not isinstance(raw, np.ndarray) or raw.dtype != np.uint8:
+                raise DatabaseError(f"{p} is not an fd_active_recog database (unreadable manifest)")
+            manifest = json.loads(raw.tobytes().decode())
+            if not isinstance(manifest, dict) or manifest.get("format") != FORMAT_NAME:
                 raise DatabaseError(f"{p} is not an fd_active_recog database")
-            if manifest.get("format_version") != FORMAT_VERSION:
+            version = manifest.get("format_version")
+            if type(version) is not int or version != FORMAT_VERSION:
                 raise DatabaseError(
-                    f"{p} has database format version {manifest.get('format_version')}, this build reads "
+                    f"{p} has database format version {version!r}, this build reads "
                     f"version {FORMAT_VERSION}: rebuild it with 'fd-active-recog build-db'"
                 )
             missing = [a for a in ARRAYS if a not in npz.files]
@@ -178,34 +196,51 @@ def load_database(path: str | Path) -> Database:
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, UnicodeDecodeError) as exc:
         raise DatabaseError(f"{p} is corrupt or not a database: {exc}") from None
     _check_consistency(p, manifest, arrays)
-    return Database(manifest=manifest, **arrays)
+    try:
+        return Database(manifest=manifest, **arrays)
+    except (ValueError, IndexError, TypeError) as exc:
+        raise DatabaseError(f"{p} is corrupt: {exc}") from None
 
 
 def _check_consistency(p: Path, manifest: dict, a: dict) -> None:
+    """Every shape, index and manifest entry recognition relies on, so that a damaged file fails
+    here with a DatabaseError rather than later inside the matching."""
+    problem = None
     try:
+        objects = manifest["objects"]
         t = len(a["view_object"])
-        n_obj = len(manifest["objects"])
-        two_k = 2 * int(manifest["K"])
-        ok = (
-            a["S"].shape == (t, two_k)
-            and a["centroid"].shape == (t,)
-            and a["features"].shape == (t, 3)
-            and a["cluster"].shape == (t,)
-            and a["view_index"].shape == (t,)
-            and a["directions"].ndim == 2
-            and a["directions"].shape[1] == 3
-            and len(a["cluster_start"]) == len(a["prototypes"]) + 1
-            and int(a["cluster_start"][-1]) == t
-            and (a["view_object"] >= 0).all()
-            and (a["view_object"] < n_obj).all()
-            and (a["view_index"] >= 0).all()
-            and (a["view_index"] < len(a["directions"])).all()
-            and np.isfinite(a["S"]).all()
-        )
-    except (KeyError, TypeError, ValueError) as exc:
-        raise DatabaseError(f"{p} has an inconsistent manifest: {exc}") from None
-    if not ok:
-        raise DatabaseError(f"{p} is corrupt: array shapes or indices do not agree with the manifest")
+        v = len(a["directions"])
+        c = len(a["prototypes"])
+        n = int(manifest["settings"]["n_samples"])
+        K = int(manifest["K"])
+        for o in objects:
+            float(o["distance"]), str(o["name"])
+            if np.asarray(o["centre"], dtype=float).shape != (3,):
+                problem = f"object {o['name']!r} has no 3-D centre"
+        checks = {
+            "objects": isinstance(objects, list) and len(objects) > 0,
+            "K": 1 <= K < n // 2,
+            "S": a["S"].shape == (t, 2 * K) and bool(np.isfinite(a["S"]).all()),
+            "centroid": a["centroid"].shape == (t,),
+            "features": a["features"].shape == (t, 3),
+            "cluster": a["cluster"].shape == (t,) and bool(((a["cluster"] >= 0) & (a["cluster"] < c)).all()),
+            "view_index": a["view_index"].shape == (t,) and bool(((a["view_index"] >= 0)
+                                                                   & (a["view_index"] < v)).all()),
+            "view_object": bool(((a["view_object"] >= 0) & (a["view_object"] < len(objects))).all()),
+            "K_view": a["K_view"].shape == (t,),
+            "directions": a["directions"].ndim == 2 and a["directions"].shape[1] == 3,
+            "neighbours": a["neighbours"].ndim == 2 and len(a["neighbours"]) == v
+            and bool(((a["neighbours"] >= -1) & (a["neighbours"] < v)).all()),
+            "prototypes": a["prototypes"].shape == (c, 3) and c > 0,
+            "radii": a["radii"].shape == (c,),
+            "cluster_start": a["cluster_start"].shape == (c + 1,) and int(a["cluster_start"][0]) == 0
+            and int(a["cluster_start"][-1]) == t and bool((np.diff(a["cluster_start"]) >= 0).all()),
+        }
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
+        raise DatabaseError(f"{p} has an inconsistent manifest or arrays: {exc!r}") from None
+    bad = [name for name, ok in checks.items() if not ok]
+    if problem or bad:
+        raise DatabaseError(f"{p} is corrupt: {problem or 'bad ' + ', '.join(bad)}")
 
 
 def render_setup(model: ObjectModel, settings: BuildSettings) -> tuple[CameraIntrinsics, float]:

@@ -20,6 +20,7 @@ from .models import ObjectModel
 from .nbv import Plan, Planner, PlannerParams, Reachability, camera_pose, scene_sphere
 from .recognizer import RecognizerParams, SingleViewRecognizer, Timer
 from .refine import ObservedView, RefineParams, refine_pose
+from .yamlfile import params_from_mapping
 
 STOP_REASONS = ("single_hypothesis", "confidence_margin", "max_views", "no_reachable_view", "indistinguishable",
                 "no_object")
@@ -54,18 +55,18 @@ class ActiveParams:
     @classmethod
     def from_dict(cls, doc: dict | None) -> ActiveParams:
         """From a mapping such as config/active.yaml."""
-        doc = dict(doc or {})
-        try:
-            return cls(
-                planner=PlannerParams(**(doc.pop("planner", None) or {})),
-                hypotheses=HypothesisParams(**(doc.pop("hypotheses", None) or {})),
-                recognizer=RecognizerParams.from_dict({**ACTIVE_RECOGNIZER, **(doc.pop("recognizer", None) or {})}),
-                reachability=Reachability.from_dict(doc.pop("reachability", None)),
-                refine=RefineParams(**(doc.pop("refine", None) or {})),
-                **doc,
-            )
-        except TypeError as exc:
-            raise ConfigError(f"unknown active-recognition parameter: {exc}") from None
+        def block(kind: type, name: str):
+            return lambda d: params_from_mapping(kind, d, f"active.{name}")
+
+        def recognizer(d):
+            if d is not None and not isinstance(d, dict):
+                raise ConfigError(f"active.recognizer must be a mapping, got {type(d).__name__}")
+            return RecognizerParams.from_dict({**ACTIVE_RECOGNIZER, **(d or {})})
+
+        return params_from_mapping(
+            cls, doc, "active", planner=block(PlannerParams, "planner"),
+            hypotheses=block(HypothesisParams, "hypotheses"), recognizer=recognizer,
+            reachability=Reachability.from_dict, refine=block(RefineParams, "refine"))
 
 
 @dataclass

@@ -7,8 +7,8 @@ import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .camera import CameraIntrinsics
-from .errors import CameraInfoError, ImageError
+from .camera import CameraIntrinsics, intrinsics_from_dict
+from .errors import ImageError
 
 # encoding -> (channels, dtype, order of channels as stored)
 ENCODINGS = {
@@ -79,14 +79,13 @@ def pose_to_matrix(pose) -> np.ndarray:
 
 
 def camera_info_to_intrinsics(msg) -> CameraIntrinsics:
-    """Intrinsics of a CameraInfo message."""
-    K = np.asarray(msg.k, dtype=float).reshape(3, 3)
-    if msg.width == 0 or msg.height == 0 or K[0, 0] <= 0:
-        raise CameraInfoError("camera_info has no image size or focal length")
-    return CameraIntrinsics(
-        int(msg.width), int(msg.height), float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]),
-        msg.distortion_model or "plumb_bob", tuple(float(d) for d in msg.d),
-    )
+    """Intrinsics of a CameraInfo message (binning and region of interest applied)."""
+    roi = msg.roi
+    return intrinsics_from_dict({
+        "width": msg.width, "height": msg.height, "k": list(msg.k), "d": list(msg.d),
+        "distortion_model": msg.distortion_model, "binning_x": msg.binning_x, "binning_y": msg.binning_y,
+        "roi": {"x_offset": roi.x_offset, "y_offset": roi.y_offset, "width": roi.width, "height": roi.height},
+    })
 
 
 def stamp_ns(stamp) -> int:

@@ -86,8 +86,25 @@ def load_trimesh(path: Path) -> trimesh.Trimesh:
     return mesh
 
 
+def _positive_length(value, what: str) -> float:
+    try:
+        length = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{what} must be a length in metres, got {value!r}") from None
+    if not (np.isfinite(length) and length > 0):
+        raise ConfigError(f"{what} must be a positive length in metres, got {value!r}")
+    return length
+
+
 def make_primitive(kind: str, **dims: float) -> trimesh.Trimesh:
     """Paper B's primitives (cone, cube, cylinder, triangular prism, sphere), dimensions in metres."""
+    for key, value in dims.items():
+        if key == "extents":
+            if not isinstance(value, list | tuple) or len(value) != 3:
+                raise ConfigError(f"primitive {kind!r}: extents must be three lengths, got {value!r}")
+            dims[key] = [_positive_length(v, f"primitive {kind!r} extents") for v in value]
+        else:
+            dims[key] = _positive_length(value, f"primitive {kind!r} {key}")
     try:
         if kind == "cone":
             mesh = trimesh.creation.cone(radius=dims["radius"], height=dims["height"], sections=64)
@@ -142,14 +159,19 @@ def build_model(
     if not np.isfinite(vertices).all():
         raise MeshError(f"{name}: mesh has non-finite vertices ({source})")
     if size is not None:
+        size = _positive_length(size, f"{name}: size")
         extent = float((vertices.max(axis=0) - vertices.min(axis=0)).max())
         if extent <= 0:
             raise MeshError(f"{name}: mesh has zero extent")
-        scale = float(size) / extent
+        scale = size / extent
     if scale is not None:
-        if not scale > 0:
+        try:
+            scale = float(scale)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{name}: scale must be a number, got {scale!r}") from None
+        if not (np.isfinite(scale) and scale > 0):
             raise ConfigError(f"{name}: scale must be positive, got {scale}")
-        vertices = vertices * float(scale)
+        vertices = vertices * scale
     faces = np.asarray(mesh.faces, dtype=np.int64)
     scaled = trimesh.Trimesh(vertices, faces, process=False)
     if scaled.area <= 0:
@@ -180,11 +202,13 @@ def model_from_entry(entry: dict, base: Path) -> ObjectModel:
         "spec": spec,
     }
     if "primitive" in entry:
+        if not isinstance(entry["primitive"], dict):
+            raise ConfigError(f"{name}: primitive must be a mapping such as {{type: cube, size: 0.1}}")
         prim = dict(entry["primitive"])
         kind = prim.pop("type", None)
         if kind is None:
             raise ConfigError(f"{name}: primitive needs a 'type'")
-        mesh = make_primitive(str(kind), **{k: float(v) if not isinstance(v, list) else v for k, v in prim.items()})
+        mesh = make_primitive(str(kind), **prim)
         return build_model(name, mesh, f"primitive:{kind}", **common)
     if "mesh" in entry:
         path = resolve_mesh_path(str(entry["mesh"]), base)

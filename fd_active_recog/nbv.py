@@ -14,6 +14,7 @@ from .errors import ConfigError
 from .geometry import look_at_rotation, make_transform
 from .hypotheses import Hypothesis, HypothesisTracker, pair_energy
 from .viewsphere import ViewSphere
+from .yamlfile import params_from_mapping
 
 
 def alignment_rotation(n_model: np.ndarray, n_scene: np.ndarray, phi: float) -> np.ndarray:
@@ -41,6 +42,16 @@ def alignment_rotation(n_model: np.ndarray, n_scene: np.ndarray, phi: float) -> 
 def align_sphere(points: np.ndarray, R1: np.ndarray) -> np.ndarray:
     """T'_R(S) = R1 T_R(S) (15): the model sphere's points in the scene sphere's frame."""
     return np.asarray(points) @ R1.T
+
+
+def _direction_table(rows) -> tuple[tuple[float, float, float], ...]:
+    try:
+        table = tuple(tuple(float(x) for x in d) for d in rows)
+    except (TypeError, ValueError):
+        raise ConfigError("reachability.table must be a list of [x, y, z] directions") from None
+    if any(len(d) != 3 or not np.isfinite(d).all() or not np.linalg.norm(d) > 0 for d in table):
+        raise ConfigError("reachability.table must be a list of non-zero [x, y, z] directions")
+    return table
 
 
 @dataclass(frozen=True)
@@ -71,13 +82,7 @@ class Reachability:
     @classmethod
     def from_dict(cls, doc: dict | None) -> Reachability:
         """From a mapping (the `reachability` block of config/active.yaml)."""
-        doc = dict(doc or {})
-        if "table" in doc:
-            doc["table"] = tuple(tuple(float(x) for x in d) for d in doc["table"])
-        try:
-            return cls(**doc)
-        except TypeError as exc:
-            raise ConfigError(f"unknown reachability parameter: {exc}") from None
+        return params_from_mapping(cls, doc, "reachability", table=_direction_table)
 
     def mask(self, directions: np.ndarray) -> np.ndarray:
         """True for each reachable unit direction (n, 3)."""

@@ -14,6 +14,7 @@ from .descriptors import fourier_descriptors, modulus_features
 from .errors import ConfigError
 from .geometry import rot_z, rotation_between, rotations_from_z
 from .match import discriminate, identify, pose_search
+from .yamlfile import params_from_mapping
 
 
 @dataclass(frozen=True)
@@ -40,18 +41,19 @@ class RecognizerParams:
     def __post_init__(self) -> None:
         if self.identify_ratio < 1 or self.fine_ratio < 1:
             raise ConfigError("identify_ratio and fine_ratio must be >= 1")
-        if self.max_pose_candidates < 1 or self.max_candidates < 1:
-            raise ConfigError("max_pose_candidates and max_candidates must be >= 1")
+        counts = {"max_pose_candidates": self.max_pose_candidates, "max_candidates": self.max_candidates,
+                  "views_per_object": self.views_per_object, "refine_objects": self.refine_objects}
+        for name, value in counts.items():
+            if value < (0 if name == "refine_objects" else 1):
+                raise ConfigError(f"recognizer.{name} must be >= {0 if name == 'refine_objects' else 1}, got {value}")
+        if min(self.epsilon, self.identify_floor, self.fine_floor, self.size_weight) < 0 or self.size_tolerance <= 0:
+            raise ConfigError("recognizer: epsilon, the floors and size_weight must be >= 0, size_tolerance > 0")
 
     @classmethod
     def from_dict(cls, doc: dict | None) -> RecognizerParams:
         """Parameters from a mapping (e.g. the `recognizer` block of a YAML file)."""
-        doc = dict(doc or {})
-        seg = SegmentationParams(**doc.pop("segmentation", {}) or {})
-        try:
-            return cls(segmentation=seg, **doc)
-        except TypeError as exc:
-            raise ConfigError(f"unknown recognizer parameter: {exc}") from None
+        return params_from_mapping(cls, doc, "recognizer", segmentation=lambda d: params_from_mapping(
+            SegmentationParams, d, "recognizer.segmentation"))
 
 
 @dataclass

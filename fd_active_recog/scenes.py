@@ -37,6 +37,14 @@ def random_pose(
     return make_transform(random_rotation(rng), d * ray / np.linalg.norm(ray))
 
 
+def distance_range_for(radius: float, camera: CameraIntrinsics, fill: float = 0.6) -> tuple[float, float]:
+    """Camera distances at which an object of bounding radius `radius` stays in view: from where
+    it spans `fill` of the shorter half-image (with room for the position spread) to twice that."""
+    half_tan = min(camera.width / camera.fx, camera.height / camera.fy) / 2.0
+    near = max(radius / (fill * half_tan), 3.0 * radius, 0.05)
+    return float(near), float(2.0 * near)
+
+
 class SceneRenderer:
     """Shaded, noisy images of one object at a time on a plain or textured background."""
 

@@ -1,21 +1,96 @@
-"""Reading YAML files with errors that name the file and what it should have been."""
+"""Reading YAML files and parameter blocks, with errors that name the file or key and what it should be."""
 
 from __future__ import annotations
 
+import dataclasses
+import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from .errors import FdError
+from .errors import ConfigError, FdError
+
+
+def yaml_error_line(exc: yaml.YAMLError) -> str:
+    """pyyaml's several-line message as one line: the problem and where it is."""
+    problem = getattr(exc, "problem", None)
+    mark = getattr(exc, "problem_mark", None)
+    if problem and mark is not None:
+        return f"{problem} at line {mark.line + 1}, column {mark.column + 1}"
+    return " ".join(str(exc).split())
 
 
 def read_yaml(path: str | Path, error: type[FdError], what: str) -> Any:
-    """Parsed YAML document; a missing or malformed file raises `error` naming `what`."""
+    """First non-empty YAML document of a file; a missing or malformed file raises `error`.
+
+    More documents may follow: `ros2 topic echo` ends each message with `---`.
+    """
     p = Path(path)
     if not p.is_file():
         raise error(f"{what} not found: {p}")
     try:
-        return yaml.safe_load(p.read_text())
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        raise error(f"{what} {p} is not valid YAML: {exc}") from None
+        docs = [d for d in yaml.safe_load_all(p.read_text()) if d is not None]
+    except yaml.YAMLError as exc:
+        raise error(f"{what} {p} is not valid YAML: {yaml_error_line(exc)}") from None
+    except UnicodeDecodeError:
+        raise error(f"{what} {p} is not a text file") from None
+    return docs[0] if docs else None
+
+
+def params_from_mapping(cls: type, doc: Any, where: str, **nested: Callable[[Any], Any]) -> Any:
+    """A parameter dataclass from a parsed mapping, every value checked against its default's type.
+
+    `nested` parses the fields that are themselves parameter blocks. Unknown keys, values of the
+    wrong type and NaN are a ConfigError naming `where` and the key.
+    """
+    if doc is None:
+        doc = {}
+    if not isinstance(doc, dict):
+        raise ConfigError(f"{where} must be a mapping of parameters, got {type(doc).__name__}")
+    known = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    values = {}
+    for key, value in doc.items():
+        if key not in known:
+            raise ConfigError(f"unknown {where} parameter {key!r} (known: {', '.join(sorted(known))})")
+        if key in nested:
+            values[key] = nested[key](value)
+            continue
+        f = known[key]
+        default = f.default if f.default is not dataclasses.MISSING else (
+            f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
+        values[key] = _checked(value, default, f"{where}.{key}")
+    try:
+        return cls(**values)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+
+
+def _checked(value: Any, default: Any, name: str) -> Any:
+    def wrong(kind: str) -> ConfigError:
+        return ConfigError(f"{name} must be {kind}, got {value!r}")
+
+    if default is None:
+        return value
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise wrong("true or false")
+        return value
+    if isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int | float) or not float(value).is_integer():
+            raise wrong("a whole number")
+        return int(value)
+    if isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, int | float) or math.isnan(value):
+            raise wrong("a number")
+        return float(value)
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise wrong("a string")
+        return value
+    if isinstance(default, list | tuple):
+        if not isinstance(value, list | tuple):
+            raise wrong("a list")
+        return value
+    return value

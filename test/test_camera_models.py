@@ -40,6 +40,11 @@ def test_undistortion_inverts_distortion():
             "distortion_model": "fisheye_magic",
         },
         "just a string",
+        {"image_width": 640, "image_height": 480, "camera_matrix": {"data": [500, 0, 320, 0, 500, 240, 0, 0, 1]},
+         "distortion_coefficients": {"data": [0.1, 0.01, 0.0]}},  # OpenCV would assert deep inside
+        {"image_width": 640.7, "image_height": 480, "camera_matrix": {"data": [500, 0, 320, 0, 500, 240, 0, 0, 1]}},
+        {"image_width": 640, "image_height": 480, "camera_matrix": {"data": [500, 0, 320, 0, 500, 240, 0, 0, 0]}},
+        {"image_width": 640, "image_height": 480, "camera_matrix": {"data": [500, 0, ".nan", 0, 500, 240, 0, 0, 1]}},
     ],
 )
 def test_bad_camera_info_is_a_clear_error(tmp_path, doc):
@@ -47,6 +52,35 @@ def test_bad_camera_info_is_a_clear_error(tmp_path, doc):
     p.write_text(yaml.safe_dump(doc))
     with pytest.raises(CameraInfoError):
         load_camera_info(p)
+
+
+def test_camera_info_as_ros2_topic_echo_prints_it_with_binning_and_roi(tmp_path):
+    """`ros2 topic echo --once` output: sensor_msgs field names and a trailing `---`."""
+    p = tmp_path / "echo.yaml"
+    p.write_text("""header:
+  stamp: {sec: 1, nanosec: 0}
+  frame_id: camera
+height: 960
+width: 1280
+distortion_model: plumb_bob
+d: [0.0, 0.0, 0.0, 0.0, 0.0]
+k: [1000.0, 0.0, 640.0, 0.0, 1000.0, 480.0, 0.0, 0.0, 1.0]
+binning_x: 2
+binning_y: 2
+roi: {x_offset: 100, y_offset: 50, height: 800, width: 1000, do_rectify: false}
+---
+""")
+    cam = load_camera_info(p)
+    assert (cam.width, cam.height) == (500, 400)
+    assert (cam.fx, cam.fy, cam.cx, cam.cy) == (500.0, 500.0, 270.0, 215.0)
+
+
+def test_yaml_errors_are_one_line(tmp_path):
+    p = tmp_path / "broken.yaml"
+    p.write_text("image_width: [640\nimage_height: 480\n")
+    with pytest.raises(CameraInfoError) as err:
+        load_camera_info(p)
+    assert "\n" not in str(err.value) and "line" in str(err.value)
 
 
 def test_missing_camera_info(tmp_path):
@@ -70,6 +104,19 @@ def test_models_are_centred_scaled_and_rotated(tmp_path):
     loaded = load_mesh_model(tmp_path / "thing.stl")
     assert loaded.name == "thing"
     np.testing.assert_allclose(loaded.centre, [5, 5, 5], atol=1e-6)
+
+
+@pytest.mark.parametrize("suffix", ["stl", "ply", "off", "obj", "dae"])
+def test_every_advertised_mesh_format_loads(tmp_path, suffix):
+    mesh = trimesh.creation.box(extents=[0.1, 0.06, 0.04])
+    path = tmp_path / f"brick.{suffix}"
+    if suffix == "dae":  # COLLADA goes through pycollada, a declared dependency
+        path.write_bytes(trimesh.exchange.dae.export_collada(mesh))
+    else:
+        mesh.export(path)
+    m = load_mesh_model(path)
+    assert m.name == "brick" and len(m.faces) == 12
+    np.testing.assert_allclose(m.extents, [0.1, 0.06, 0.04], atol=1e-9)
 
 
 def test_primitives():
@@ -111,7 +158,13 @@ def test_default_config_loads_19_objects_of_plausible_size():
 
 def test_bad_configs(tmp_path):
     p = tmp_path / "c.yaml"
-    for text in ["objects: []", "objects: [{mesh: a.obj}]", "objects: [{name: a}]", ": : :", "[1, 2]"]:
+    for text in ["objects: []", "objects: [{mesh: a.obj}]", "objects: [{name: a}]", ": : :", "[1, 2]",
+                 "objects: [{name: a, primitive: {type: cube, size: abc}}]",
+                 "objects: [{name: a, primitive: [1, 2]}]",
+                 "objects: [{name: a, primitive: {type: sphere, radius: -0.1}}]",
+                 "objects: [{name: a, primitive: {type: box, extents: [0.1, 0.1]}}]",
+                 "objects: [{name: a, primitive: {type: cube, size: 0.1}, size: -1}]",
+                 "objects: [{name: a, primitive: {type: cube, size: 0.1}, scale: abc}]"]:
         p.write_text(text)
         with pytest.raises(ConfigError):
             load_objects_config(p)

@@ -76,12 +76,30 @@ def test_bad_inputs_give_one_line_errors(workspace, tmp_path, capsys):
         ["build-db", "--views", "81", "--out", str(tmp_path / "o.npz"), str(workspace / "brick.stl")],
         ["build-db", "--out", str(tmp_path / "o.npz"), str(tmp_path / "nope.obj")],
         ["build-db", "--out", str(tmp_path / "o.npz")],
+        # usage errors (argparse) keep the same one-line format
+        ["build-db", "--views", "abc", "--out", str(tmp_path / "o.npz"), str(workspace / "brick.stl")],
+        ["build-db", "--views", "0", "--out", str(tmp_path / "o.npz"), str(workspace / "brick.stl")],
+        ["build-db", "--seed", "-1", "--out", str(tmp_path / "o.npz"), str(workspace / "brick.stl")],
+        ["recognize", "--db", db, "--camera-info", cam, "--distance", "inf", "x.png"],
+        ["recognize", "--db", db, "x.png"],
+        ["no-such-command"],
+        # output targets refused before any rendering
+        ["build-db", "--out", str(tmp_path), str(workspace / "brick.stl")],
+        ["build-db", "--out", str(workspace / "brick.stl"), str(workspace / "brick.stl")],
+        ["build-db", "--out", str(tmp_path / "notes.txt"), str(workspace / "brick.stl")],
+        ["build-db", "--out", str(tmp_path / "notes.txt" / "db.npz"), str(workspace / "brick.stl")],
+        ["render-scenes", "--out", str(tmp_path / "notes.txt"), str(workspace / "brick.stl")],
+        ["recognize", "--db", db, "--camera-info", str(tmp_path / "multi_line_yaml_error.yaml"), "x.png"],
     ]
+    (tmp_path / "notes.txt").write_text("keep me")
+    (tmp_path / "multi_line_yaml_error.yaml").write_text("k: [1, 2\nwidth: 3\n")
+    brick = (workspace / "brick.stl").read_bytes()
     for args in cases:
         capsys.readouterr()
         assert main(args) == 2, args
         err = capsys.readouterr().err.strip()
-        assert err.startswith("fd-active-recog: error:") and "\n" not in err and "Traceback" not in err
+        assert err.startswith("fd-active-recog: error:") and "\n" not in err and "Traceback" not in err, err
+    assert (tmp_path / "notes.txt").read_text() == "keep me" and (workspace / "brick.stl").read_bytes() == brick
 
 
 def test_unreadable_and_mismatched_images_are_reported_per_image(workspace, tmp_path, capsys):
@@ -97,6 +115,9 @@ def test_unreadable_and_mismatched_images_are_reported_per_image(workspace, tmp_
     assert "cannot decode" in lines[0]["error"]
     assert "camera_info says" in lines[1]["error"]
     assert lines[2]["flags"]["no_object"] and lines[2]["candidates"] == []
+    # Every line has the same keys, failed ones included.
+    assert all(set(line) == set(lines[2]) and set(line["flags"]) == set(lines[2]["flags"])
+               and "total" in line["timings_ms"] for line in lines)
 
 
 def test_rebuild_failure_keeps_the_old_database(workspace, tmp_path):
@@ -126,6 +147,21 @@ def test_parameter_file_matches_the_defaults_and_bad_keys_fail(tmp_path):
     (tmp_path / "q.yaml").write_text("recognizer: {no_such_key: 1}")
     with pytest.raises(ConfigError, match="unknown"):
         load_recognizer_params(str(tmp_path / "q.yaml"))
+    # Wrongly typed values name the key instead of failing deep inside numpy.
+    for text, key in [("{epsilon: abc}", "epsilon"), ("{fine_ratio: .nan}", "fine_ratio"),
+                      ("{max_candidates: 2.5}", "max_candidates"), ("{refine: 1}", "refine"),
+                      ("{views_per_object: 0}", "views_per_object"), ("[1, 2]", "mapping"),
+                      ("{segmentation: 5}", "segmentation"), ("{segmentation: {bogus: 1}}", "bogus")]:
+        (tmp_path / "t.yaml").write_text(f"recognizer: {text}")
+        with pytest.raises(ConfigError, match=key):
+            load_recognizer_params(str(tmp_path / "t.yaml"))
+    from fd_active_recog.cli import load_active_params
+
+    for text, key in [("{max_views: two}", "max_views"), ("{planner: {min_energy: x}}", "min_energy"),
+                      ("{reachability: {table: [[1, 0]]}}", "table"), ("{recognizer: 3}", "recognizer")]:
+        (tmp_path / "a.yaml").write_text(f"active: {text}")
+        with pytest.raises(ConfigError, match=key):
+            load_active_params(str(tmp_path / "a.yaml"))
 
 
 def test_simulate_prints_a_final_summary_line(workspace, capsys):
@@ -150,3 +186,17 @@ def test_simulate_bad_configurations(workspace, tmp_path, capsys):
         capsys.readouterr()
         assert main(["simulate", "--db", db, *extra]) == 2, extra
         assert capsys.readouterr().err.startswith("fd-active-recog: error:")
+
+
+def test_render_scenes_keeps_large_and_small_objects_in_view(tmp_path):
+    from fd_active_recog.contour import extract_contour
+
+    trimesh.creation.box(extents=[0.4, 0.3, 0.2]).export(tmp_path / "crate.stl")
+    trimesh.creation.box(extents=[0.02, 0.015, 0.01]).export(tmp_path / "chip.stl")
+    assert main(["render-scenes", str(tmp_path / "crate.stl"), str(tmp_path / "chip.stl"), "--out",
+                 str(tmp_path / "s"), "--count", "6", "--noise", "0"]) == 0
+    for entry in json.loads((tmp_path / "s" / "ground_truth.json").read_text()):
+        image = cv2.imread(str(tmp_path / "s" / entry["image"]))
+        c = extract_contour(image)
+        assert c.usable and not c.touches_border, entry["image"]
+        assert c.area_px > 0.01 * image.shape[0] * image.shape[1]

@@ -85,6 +85,14 @@ def test_other_dtypes_are_converted():
         validate_image(np.full((20, 20), np.nan))
 
 
+def test_twelve_bit_data_in_sixteen_bit_images_is_segmented():
+    """A 12-bit sensor fills 0..4095: dropping the low byte would leave 16 grey levels."""
+    img = np.full((120, 160, 3), 400, np.uint16)
+    img[30:90, 50:110] = 3000
+    c = extract_contour(img)
+    assert c.usable and c.area_px == pytest.approx(60 * 60, rel=0.05)
+
+
 def test_segmentation_methods():
     img = disc_image()
     for method in ("border", "otsu", "fixed"):

@@ -79,6 +79,44 @@ def test_other_version_and_inconsistent_arrays(tmp_path, small_db):
         load_database(tmp_path / "s.npz")
 
 
+def _set(key, value):
+    return lambda m, a: a.__setitem__(key, value(a[key]))
+
+
+@pytest.mark.parametrize("change", [
+    lambda m, a: m.update(format_version=str(FORMAT_VERSION)),
+    lambda m, a: m.pop("settings"),
+    lambda m, a: m["objects"][0].pop("distance"),
+    lambda m, a: m.update(objects=[]),
+    lambda m, a: m["settings"].update(n_samples=8),
+    _set("neighbours", lambda x: x[:-3]),
+    _set("neighbours", lambda x: x + 10_000),
+    _set("prototypes", lambda x: x[:, :2]),
+    _set("radii", lambda x: x[:-1]),
+    _set("cluster_start", lambda x: x[::-1]),
+    _set("cluster", lambda x: x + 10_000),
+    _set("K_view", lambda x: x[:-1]),
+    _set("S", lambda x: np.zeros_like(x)),
+], ids=["version-as-text", "no-settings", "object-without-distance", "no-objects", "n-samples", "short-neighbours",
+        "neighbour-out-of-range", "2d-prototypes", "short-radii", "cluster-start-order", "cluster-out-of-range",
+        "short-K-view", "empty-descriptors"])
+def test_every_damaged_manifest_or_array_is_a_database_error(tmp_path, small_db, change):
+    p = tmp_path / "db.npz"
+    small_db.save(p)
+    rewrite_manifest(p, tmp_path / "bad.npz", change)
+    with pytest.raises(DatabaseError, match="bad.npz"):
+        load_database(tmp_path / "bad.npz")
+
+
+def test_a_manifest_that_is_not_json_bytes_or_a_folder(tmp_path, small_db):
+    np.savez(tmp_path / "foreign.npz", manifest=np.array([1.5, 2.5]))
+    with pytest.raises(DatabaseError, match="not an fd_active_recog database"):
+        load_database(tmp_path / "foreign.npz")
+    (tmp_path / "folder.npz").mkdir()
+    with pytest.raises(DatabaseError, match="folder"):
+        load_database(tmp_path / "folder.npz")
+
+
 def test_damaged_member_is_detected(tmp_path, small_db):
     p = tmp_path / "db.npz"
     small_db.save(p)
@@ -105,6 +143,22 @@ def test_failed_save_keeps_the_old_file(tmp_path, small_db, monkeypatch):
         small_db.save(p)
     assert p.read_bytes() == before
     assert [f.name for f in tmp_path.iterdir()] == ["db.npz"]  # no temporary left behind
+
+
+def test_saved_file_mode_follows_the_umask_or_the_old_file(tmp_path, small_db):
+    import os
+    import stat
+
+    p = tmp_path / "db.npz"
+    old = os.umask(0o022)
+    try:
+        small_db.save(p)
+        assert stat.S_IMODE(p.stat().st_mode) == 0o644
+        p.chmod(0o640)
+        small_db.save(p)
+        assert stat.S_IMODE(p.stat().st_mode) == 0o640
+    finally:
+        os.umask(old)
 
 
 def test_build_errors(models):
