@@ -46,7 +46,7 @@ def open_bag(path: Path):
         reader = Reader(p)
         reader.open()
     except Exception as exc:  # rosbags raises several types for damaged bags
-        raise BagError(f"{p} is not a readable rosbag2 bag: {exc}") from None
+        raise BagError(f"{p} is not a readable rosbag2 bag: {' '.join(str(exc).split())}") from None
     return reader
 
 
@@ -204,9 +204,15 @@ def read_frames(
     image_topic: str = "camera/image_raw",
     pose_topic: str = "camera/pose",
     info_topic: str = "camera/camera_info",
+    skipped: list[str] | None = None,
 ) -> tuple[list[Frame], list[tuple[int, np.ndarray]]]:
     """Frames (image + same-stamp pose + latest camera_info) in time order, and the (stamp,
-    camera pose) of each view the recognizer used (from its `~/steps` records), if recorded."""
+    camera pose) of each view the recognizer used (from its `~/steps` records), if recorded.
+
+    An image that cannot be decoded is left out (and described in `skipped`): one bad frame must
+    not cost the whole bag. A bag with no decodable image at all is a BagError.
+    """
+    skipped = [] if skipped is None else skipped
     from .messages import camera_info_to_intrinsics, compressed_to_array, image_to_array, pose_to_matrix, stamp_ns
 
     reader = open_bag(Path(path))
@@ -253,8 +259,11 @@ def read_frames(
             try:
                 pixels = compressed_to_array(msg) if msgtype.endswith("CompressedImage") else image_to_array(msg)
             except ImageError as exc:
-                raise BagError(f"{path}: {exc}") from None
+                skipped.append(f"image at stamp {stamp}: {exc}")
+                continue
             frames.append(Frame(stamp, pixels, T, camera_info_to_intrinsics(info_at)))
+        if not frames and skipped:
+            raise BagError(f"{path}: none of its {len(skipped)} images can be used; the first: {skipped[0]}")
         return frames, used
     except FdError:
         raise
@@ -298,7 +307,8 @@ def recognize_bag(path: str | Path, engine, image_topic: str = "camera/image_raw
     from .engine import result_document
 
     t0 = time.perf_counter()
-    frames, used = read_frames(path, image_topic, pose_topic, info_topic)
+    skipped: list[str] = []
+    frames, used = read_frames(path, image_topic, pose_topic, info_topic, skipped)
     if not frames:
         raise BagError(f"{path} has no image with a camera pose of the same stamp")
     views = [used_frame(frames, stamp, T) for stamp, T in used] or settled_frames(frames)
@@ -312,4 +322,6 @@ def recognize_bag(path: str | Path, engine, image_topic: str = "camera/image_raw
     doc = result_document(engine.result(), taken, time.perf_counter() - t0,
                           None if engine.done else "end_of_bag")
     doc["frames_in_bag"] = len(frames)
+    doc["frames_skipped"] = len(skipped)
+    doc["skipped"] = skipped[:5]
     return doc

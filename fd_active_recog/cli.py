@@ -53,13 +53,33 @@ positive_float = _number(float, 0.0, False, "a positive finite number")
 nonnegative_float = _number(float, 0.0, True, "a finite number >= 0")
 
 
-def default_config_path() -> Path:
-    """The bundled default objects: the checkout's config/, else the installed share folder."""
-    local = PACKAGE_ROOT / "config" / "objects.yaml"
+def installed_config(name: str) -> Path:
+    """A bundled config file: the checkout's config/, else the share folder of the install that
+    holds this package (ament index, i.e. a colcon or ROS install), else the Python prefix's."""
+    local = PACKAGE_ROOT / "config" / name
     if local.is_file():
         return local
-    share = Path(sys.prefix) / "share" / "fd_active_recog" / "config" / "objects.yaml"
-    return share
+    candidates = []
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        candidates.append(Path(get_package_share_directory("fd_active_recog")))
+    except (ImportError, LookupError, OSError, ValueError):
+        pass
+    # A colcon install lays out <prefix>/lib/pythonX.Y/site-packages/fd_active_recog next to
+    # <prefix>/share/fd_active_recog, with or without the ament index on the environment.
+    for parent in Path(__file__).resolve().parents:
+        candidates.append(parent / "share" / "fd_active_recog")
+    candidates.append(Path(sys.prefix) / "share" / "fd_active_recog")
+    for share in candidates:
+        if (share / "config" / name).is_file():
+            return share / "config" / name
+    return candidates[-1] / "config" / name
+
+
+def default_config_path() -> Path:
+    """The bundled default objects (config/objects.yaml)."""
+    return installed_config("objects.yaml")
 
 
 def cache_dir() -> Path:

@@ -29,7 +29,7 @@ def image_to_array(msg) -> np.ndarray:
     """Pixel array of an Image: (H, W) or (H, W, C) in RGB order for colour encodings."""
     if msg.encoding not in ENCODINGS:
         raise ImageError(
-            f"unsupported image encoding {msg.encoding!r} (accepted: rgb8, bgr8, mono8, rgba8, bgra8, mono16)"
+            f"unsupported image encoding {msg.encoding!r} (accepted: {', '.join(ENCODINGS)})"
         )
     if msg.width == 0 or msg.height == 0:
         raise ImageError(f"empty image frame ({msg.width}x{msg.height})")
@@ -72,9 +72,12 @@ def pose_to_matrix(pose) -> np.ndarray:
     n = np.linalg.norm(quat)
     if not np.isfinite(quat).all() or n < 1e-9:
         raise ValueError("pose orientation is not a valid quaternion")
+    position = np.array([pose.position.x, pose.position.y, pose.position.z], dtype=float)
+    if not np.isfinite(position).all():
+        raise ValueError(f"pose position is not finite: {position.tolist()}")
     T = np.eye(4)
     T[:3, :3] = Rotation.from_quat(quat / n).as_matrix()
-    T[:3, 3] = [pose.position.x, pose.position.y, pose.position.z]
+    T[:3, 3] = position
     return T
 
 

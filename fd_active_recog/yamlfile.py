@@ -60,14 +60,15 @@ def params_from_mapping(cls: type, doc: Any, where: str, **nested: Callable[[Any
         f = known[key]
         default = f.default if f.default is not dataclasses.MISSING else (
             f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
-        values[key] = _checked(value, default, f"{where}.{key}")
+        values[key] = checked_value(value, default, f"{where}.{key}")
     try:
         return cls(**values)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{where}: {exc}") from None
 
 
-def _checked(value: Any, default: Any, name: str) -> Any:
+def checked_value(value: Any, default: Any, name: str) -> Any:
+    """`value` converted to the type of `default` (int -> float allowed); ConfigError naming `name`."""
     def wrong(kind: str) -> ConfigError:
         return ConfigError(f"{name} must be {kind}, got {value!r}")
 

@@ -20,7 +20,7 @@ from std_msgs.msg import String
 from fd_active_recog.geometry import make_transform, rot_z
 from fd_active_recog.nbv import camera_pose
 from fd_active_recog.ros.camera_source import CameraSourceNode
-from fd_active_recog.ros.node_main import spin_node
+from fd_active_recog.ros.node_main import Param, nonzero_vector, spin_node
 from fd_active_recog.ros.qos import COMMAND
 from fd_active_recog.viewsphere import view_sphere_for_count
 
@@ -50,12 +50,16 @@ def resting_pose(model, rng: np.random.Generator, yaw: float | None = None) -> n
 class SimArmNode(CameraSourceNode):
     """pybullet arm + camera behind the camera topics and `next_view`."""
 
+    EXTRA_PARAMETERS = {
+        "base_xy": Param([-0.5, 0.0], lambda v: len(v) == 2 and np.isfinite(np.asarray(v, float)).all(),
+                         "two numbers (metres)"),
+        "joint_speed": Param(1.5, lambda v: v > 0, "positive (rad/s of the fastest joint)"),
+        "look_distance": Param(0.45, lambda v: v > 0, "positive (metres; where a request looks along its z axis)"),
+        "start_direction": Param([0.0, 0.5, 0.85], nonzero_vector, "three numbers, not all zero"),
+    }
+
     def __init__(self, **kwargs) -> None:
         super().__init__("sim_arm", rate=5.0, noise=2.0, with_depth=True, **kwargs)
-        self.declare_parameter("base_xy", [-0.5, 0.0])
-        self.declare_parameter("joint_speed", 1.5)  # rad/s of the fastest joint
-        self.declare_parameter("look_distance", 0.45)  # where a request looks: this far along its z axis
-        self.declare_parameter("start_direction", [0.0, 0.5, 0.85])
         self.T_world_centred = resting_pose(self.model, self.rng)
         self.joints_pub = self.create_publisher(JointState, "joint_states", COMMAND)
         # The simulator's truth, for demos and benchmarks: object name and its own frame in world.
@@ -66,7 +70,7 @@ class SimArmNode(CameraSourceNode):
     def _reachable_goal(self, scene, T: np.ndarray) -> tuple[list[np.ndarray] | None, np.ndarray]:
         """Collision-free joint waypoints to T, else to the nearest pose looking at the same point
         that the arm can reach and get to."""
-        look = float(self.get_parameter("look_distance").value)
+        look = float(self.param("look_distance"))
         target = T[:3, 3] + look * T[:3, 2]
         d0 = -T[:3, 2]
         dirs = view_sphere_for_count(642).directions
@@ -86,18 +90,18 @@ class SimArmNode(CameraSourceNode):
         from .scene import SimScene  # pybullet belongs to this thread
 
         scene = SimScene(self.model, self.T_world_centred, self.camera,
-                         tuple(self.get_parameter("base_xy").value), float(self.get_parameter("noise").value),
+                         tuple(self.param("base_xy")), float(self.param("noise")),
                          self.rng)
         try:
-            start = np.asarray(self.get_parameter("start_direction").value, float)
+            start = np.asarray(self.param("start_direction"), float)
             path, _ = self._reachable_goal(scene, camera_pose(
                 self.T_world_centred[:3, 3], start / np.linalg.norm(start),
-                float(self.get_parameter("look_distance").value)))
+                float(self.param("look_distance"))))
             waypoints: list[np.ndarray] = []
             if path is not None:  # the episode starts there: no need to drive
                 scene.q = path[-1]
                 scene.set_joints(scene.q)
-            period = 1.0 / float(self.get_parameter("rate").value)
+            period = 1.0 / float(self.param("rate"))
             names = [f"joint_{i + 1}" for i in range(6)]
             truth = self.T_world_centred @ make_transform(np.eye(3), -self.model.centre)
             while self.running:
@@ -112,7 +116,7 @@ class SimArmNode(CameraSourceNode):
                             self.get_logger().info("next_view out of reach: moving to the nearest reachable pose")
                         waypoints = path
                 if waypoints:
-                    step = float(self.get_parameter("joint_speed").value) * period
+                    step = float(self.param("joint_speed")) * period
                     delta = waypoints[0] - scene.q
                     scene.q = scene.q + min(1.0, step / max(np.abs(delta).max(), 1e-9)) * delta
                     scene.set_joints(scene.q)

@@ -59,7 +59,8 @@ def info_msg(ns, cam):
                      p=np.hstack([cam.K, np.zeros((3, 1))]).ravel(), binning_x=0, binning_y=0, roi=roi)
 
 
-def synthetic_bag(path, storage="mcap", compressed=False, segment_seconds=60.0, frames=6, model=None):
+def synthetic_bag(path, storage="mcap", compressed=False, segment_seconds=60.0, frames=6, model=None,
+                  bad_frames=()):
     """A bag of rendered frames of a known object from two still camera positions."""
     from fd_active_recog.episodes import Truth, VirtualCamera
     from fd_active_recog.nbv import Reachability
@@ -84,7 +85,8 @@ def synthetic_bag(path, storage="mcap", compressed=False, segment_seconds=60.0, 
                                                data=np.frombuffer(jpg.tobytes(), np.uint8)))
         else:
             w.write(image_topic, ns, serialise("sensor_msgs/msg/Image", header=header(ns), height=480, width=640,
-                                               encoding="rgb8", is_bigendian=0, step=640 * 3,
+                                               encoding="yuv422" if k in bad_frames else "rgb8", is_bigendian=0,
+                                               step=640 * 3,
                                                data=np.frombuffer(image.tobytes(), np.uint8)))
     w.close()
     return cam
@@ -114,6 +116,18 @@ def test_offline_recognition_of_a_bag(tmp_path, bunny_db, storage, compressed):
     assert len(doc["views"]) <= 2  # one view per still camera period
 
 
+def test_one_undecodable_frame_is_skipped_not_fatal(tmp_path, bunny_db):
+    db, models = bunny_db
+    bunny = next(m for m in models if m.name == "bunny")
+    synthetic_bag(tmp_path / "one", model=bunny, bad_frames=(1,))
+    skipped = []
+    frames, _ = read_frames(tmp_path / "one", skipped=skipped)
+    assert len(frames) == 5 and len(skipped) == 1 and "yuv422" in skipped[0]
+    synthetic_bag(tmp_path / "all", model=bunny, bad_frames=range(6))
+    with pytest.raises(BagError, match="none of its 6 images"):
+        read_frames(tmp_path / "all")
+
+
 def test_bad_bags_give_clear_errors(tmp_path, bunny_db, capsys):
     db, models = bunny_db
     with pytest.raises(BagError, match="not found"):
@@ -121,6 +135,11 @@ def test_bad_bags_give_clear_errors(tmp_path, bunny_db, capsys):
     (tmp_path / "plain").mkdir()
     with pytest.raises(BagError, match="not a readable rosbag2 bag"):
         bag_info(tmp_path / "plain")
+    (tmp_path / "meta").mkdir()
+    (tmp_path / "meta" / "metadata.yaml").write_text("rosbag2_bagfile_information: [unclosed\n  version: 9\n")
+    with pytest.raises(BagError) as err:
+        bag_info(tmp_path / "meta")
+    assert "\n" not in str(err.value)
     (tmp_path / "file.mcap").write_bytes(b"\x89MCAP0\r\n garbage")
     with pytest.raises(BagError):
         bag_info(tmp_path / "file.mcap")

@@ -51,3 +51,17 @@ def test_colcon_build_installs_executables(tmp_path):
         check=True, cwd=tmp_path,
     )
     assert "--views" in out.stdout
+    # The installed package finds its bundled config in the install's share folder (a ROS install
+    # has no checkout around it), and every executable reads its own command line.
+    probe = ("import fd_active_recog, fd_active_recog.cli as c; "
+             "print(fd_active_recog.__file__); print(c.default_config_path())")
+    out = subprocess.run([sys.executable, "-c", probe], env={**env, "PYTHONPATH": str(site)}, capture_output=True,
+                         text=True, check=True, cwd=tmp_path)
+    module, config = out.stdout.split()
+    if module.startswith(str(prefix)):  # (an editable install of the checkout can shadow it)
+        assert config == str(prefix / "share" / "fd_active_recog" / "config" / "objects.yaml")
+    out = subprocess.run([str(prefix / "lib" / "fd_active_recog" / "bag_recorder"), "--help"],
+                         env={**env, "PYTHONPATH": str(site)}, capture_output=True, text=True, cwd=tmp_path,
+                         timeout=60)
+    assert out.returncode == 0 and "--segment-seconds" in out.stdout
+    assert not list(tmp_path.glob("fd_bag_*"))  # --help records nothing

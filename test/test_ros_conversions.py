@@ -55,6 +55,18 @@ def test_pose_round_trip():
     np.testing.assert_allclose(pose_to_matrix(matrix_to_pose(T)), T, atol=1e-12)
 
 
+def test_poses_that_would_hang_inverse_kinematics_are_refused():
+    """pybullet's IK never returns on a NaN target: the arm must never be handed one."""
+    pose = matrix_to_pose(np.eye(4))
+    pose.position.x = float("nan")
+    with pytest.raises(ValueError, match="position"):
+        pose_to_matrix(pose)
+    pose = matrix_to_pose(np.eye(4))
+    pose.orientation.w = 0.0
+    with pytest.raises(ValueError, match="quaternion"):
+        pose_to_matrix(pose)
+
+
 def test_camera_info_round_trip():
     cam = CameraIntrinsics(640, 480, 500.0, 501.0, 320.5, 240.5, "plumb_bob", (0.1, 0.0, 0.0, 0.0, 0.0))
     assert camera_info_to_intrinsics(intrinsics_to_camera_info(cam)) == cam

@@ -75,7 +75,7 @@ def test_second_trigger_is_refused_and_no_image_is_reported(ros, world):
     first = ros.trigger(call_async=True)
     time.sleep(0.5)
     ok, doc = ros.trigger()
-    assert not ok and "already running" in doc["error"]
+    assert not ok and doc["success"] is False and "already running" in doc["error"]
     ok, doc = ros.wait_future(first)
     assert not ok and "no image with a matching camera pose" in doc["error"]
     ok, doc = ros.trigger()  # still serving
@@ -89,7 +89,46 @@ def test_missing_database(ros, world, tmp_path):
     assert not ok and "database not found" in doc["error"]
 
 
-def publish_frames(ros, encoding: str, pixels: np.ndarray, seconds: float = 4.0):
+def test_parameters_are_typed_and_checked(ros, world):
+    """`-p image_timeout:=3` (an integer) is taken as 3 s; out-of-range values stop the node with
+    one line at start and are refused at run time."""
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    recognizer(ros, world, "-p", "image_timeout:=2")  # no camera running
+    ok, doc = ros.trigger()
+    assert not ok and "within 2.0 s" in doc["error"], ros.logs()
+    client = ros.node.create_client(SetParameters, "/recognizer/set_parameters")
+    assert client.wait_for_service(timeout_sec=10)
+    value = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=0)
+    future = client.call_async(SetParameters.Request(parameters=[Parameter(name="settle_frames", value=value)]))
+    import rclpy
+
+    executor = rclpy.executors.SingleThreadedExecutor(context=ros.context)
+    executor.add_node(ros.node)
+    deadline = time.monotonic() + 20
+    while not future.done() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.1)
+    executor.remove_node(ros.node)
+    result = future.result().results[0]
+    assert not result.successful and "settle_frames" in result.reason
+
+    for bad in ("settle_frames:=0", "planner:=best", "move_timeout:=-1", "seed:=abc"):
+        proc = recognizer(ros, world, "-p", bad)
+        assert proc.wait(timeout=30) == 2, bad
+        lines = [ln for ln in ros.logs().splitlines() if "error:" in ln]
+        assert lines and bad.split(":=")[0] in lines[-1] and "Traceback" not in ros.logs()
+
+
+def test_image_of_another_size_than_camera_info(ros, world):
+    publish_frames(ros, "rgb8", np.full((240, 320, 3), 70, np.uint8), info_size=(640, 480))
+    recognizer(ros, world)
+    ok, doc = ros.trigger()
+    assert not ok and "image is 320x240 but camera_info says 640x480" in doc["error"], ros.logs()
+
+
+def publish_frames(ros, encoding: str, pixels: np.ndarray, seconds: float = 4.0,
+                   info_size: tuple[int, int] | None = None):
     """Publish images of a given encoding with matching poses and camera_info from the test process."""
     from geometry_msgs.msg import PoseStamped
     from sensor_msgs.msg import CameraInfo, Image
@@ -103,7 +142,7 @@ def publish_frames(ros, encoding: str, pixels: np.ndarray, seconds: float = 4.0)
     pubs = (node.create_publisher(Image, "camera/image_raw", SENSOR),
             node.create_publisher(CameraInfo, "camera/camera_info", SENSOR),
             node.create_publisher(PoseStamped, "camera/pose", SENSOR))
-    cam = intrinsics_for_fov(pixels.shape[1], pixels.shape[0], 60)
+    cam = intrinsics_for_fov(*(info_size or (pixels.shape[1], pixels.shape[0])), 60)
     T = camera_pose(np.zeros(3), np.array([0, 0, 1.0]), 0.45)
 
     def tick():

@@ -158,6 +158,11 @@ def play(path: str, rate: float = 1.0, start_offset: float = 0.0, loop: bool = F
 
 def recorder_main(args: list[str] | None = None) -> int:
     """`ros2 run fd_active_recog bag_recorder`: same as `fd-active-recog bag record`."""
+    import sys
+
+    from rclpy.utilities import remove_ros_args
+
     from ..cli import main as cli_main
 
-    return cli_main(["bag", "record", *(args or [])])
+    # A console script is called without arguments: they are on sys.argv (ROS arguments removed).
+    return cli_main(["bag", "record", *(args if args is not None else remove_ros_args(sys.argv)[1:])])

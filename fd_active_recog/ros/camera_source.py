@@ -17,6 +17,7 @@ from ..cli import default_config_path
 from ..errors import ConfigError
 from ..models import ObjectModel, load_objects_config
 from .conversions import array_to_image, intrinsics_to_camera_info, pose_stamped, pose_to_matrix
+from .node_main import Param, checked_parameter, declare_checked
 from .qos import COMMAND, SENSOR
 
 
@@ -27,27 +28,33 @@ class CameraSourceNode(Node):
     OpenGL context, a pybullet client) and calls `publish_frame` at the node's rate.
     """
 
+    EXTRA_PARAMETERS: dict[str, Param] = {}  # a subclass's own parameters
+
     def __init__(self, name: str, rate: float, noise: float, with_depth: bool, **kwargs) -> None:
         super().__init__(name, **kwargs)
-        self.declare_parameter("config", str(default_config_path()))
-        self.declare_parameter("object", "")  # empty: a random object of the config
-        self.declare_parameter("seed", 0)
-        self.declare_parameter("rate", rate)
-        self.declare_parameter("width", 640)
-        self.declare_parameter("height", 480)
-        self.declare_parameter("hfov_deg", 60.0)
-        self.declare_parameter("noise", noise)
-        self.declare_parameter("frame_id", "camera_optical")
-        self.declare_parameter("world_frame", "world")
-        self.declare_parameter("reliable", False)  # reliable camera streams (e.g. for lossless recording)
-        self.rng = np.random.default_rng(int(self.get_parameter("seed").value))
+        self._spec = {
+            "config": Param(str(default_config_path()), description="objects YAML"),
+            "object": Param("", description="object to show; empty: a random object of the config"),
+            "seed": Param(0, lambda v: v >= 0, "an integer >= 0"),
+            "rate": Param(rate, lambda v: 0 < v <= 100, "in (0, 100] Hz"),
+            "width": Param(640, lambda v: 16 <= v <= 8192, "between 16 and 8192 pixels"),
+            "height": Param(480, lambda v: 16 <= v <= 8192, "between 16 and 8192 pixels"),
+            "hfov_deg": Param(60.0, lambda v: 1 <= v <= 170, "between 1 and 170 degrees"),
+            "noise": Param(noise, lambda v: v >= 0, ">= 0 (grey levels)"),
+            "frame_id": Param("camera_optical", bool, "a frame name"),
+            "world_frame": Param("world", bool, "a frame name"),
+            "reliable": Param(False, description="reliable camera streams (e.g. for lossless recording)"),
+            **self.EXTRA_PARAMETERS,
+        }
+        declare_checked(self, self._spec)
+        self.rng = np.random.default_rng(int(self.param("seed")))
         self.model = self._choose_model()
-        self.camera = intrinsics_for_fov(int(self.get_parameter("width").value),
-                                         int(self.get_parameter("height").value),
-                                         float(self.get_parameter("hfov_deg").value))
+        self.camera = intrinsics_for_fov(int(self.param("width")),
+                                         int(self.param("height")),
+                                         float(self.param("hfov_deg")))
         self._lock = threading.Lock()
         self._request: np.ndarray | None = None
-        qos = COMMAND if bool(self.get_parameter("reliable").value) else SENSOR
+        qos = COMMAND if bool(self.param("reliable")) else SENSOR
         self.image_pub = self.create_publisher(Image, "camera/image_raw", qos)
         self.info_pub = self.create_publisher(CameraInfo, "camera/camera_info", qos)
         self.pose_pub = self.create_publisher(PoseStamped, "camera/pose", qos)
@@ -56,10 +63,14 @@ class CameraSourceNode(Node):
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
+    def param(self, name: str):
+        """Current value of a parameter, type and range checked."""
+        return checked_parameter(self._spec, name, self.get_parameter(name).value)
+
     def _choose_model(self) -> ObjectModel:
-        config = str(self.get_parameter("config").value or default_config_path())
+        config = str(self.param("config") or default_config_path())
         models, _ = load_objects_config(config)
-        name = str(self.get_parameter("object").value)
+        name = str(self.param("object"))
         if not name:
             return models[int(self.rng.integers(len(models)))]
         chosen = [m for m in models if m.name == name]
@@ -110,9 +121,9 @@ class CameraSourceNode(Node):
                       encoding: str = "rgb8"):
         """camera_info, camera pose, depth and image with one stamp; returns the stamp."""
         stamp = self.get_clock().now().to_msg()
-        optical = str(self.get_parameter("frame_id").value)
+        optical = str(self.param("frame_id"))
         self.info_pub.publish(intrinsics_to_camera_info(self.camera, optical, stamp))
-        self.pose_pub.publish(pose_stamped(T_world_cam, str(self.get_parameter("world_frame").value), stamp))
+        self.pose_pub.publish(pose_stamped(T_world_cam, str(self.param("world_frame")), stamp))
         if depth is not None and self.depth_pub is not None:
             self.depth_pub.publish(array_to_image(depth, "32FC1", optical, stamp))
         self.image_pub.publish(array_to_image(rgb, encoding, optical, stamp))

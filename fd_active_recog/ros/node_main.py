@@ -3,17 +3,83 @@
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
 
+import numpy as np
 import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+
+from ..errors import ConfigError, FdError
+from ..yamlfile import checked_value
+
+
+@dataclass(frozen=True)
+class Param:
+    """A node parameter: its default (which fixes its type) and an optional range rule."""
+
+    default: Any
+    valid: Callable[[Any], bool] | None = None
+    rule: str = ""
+    description: str = ""
+
+
+def nonzero_vector(v) -> bool:
+    """A rule: three finite numbers, not all zero (a direction)."""
+    try:
+        a = np.asarray(v, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    return a.shape == (3,) and bool(np.isfinite(a).all()) and bool(np.linalg.norm(a) > 0)
+
+
+def declare_checked(node, spec: dict[str, Param]) -> None:
+    """Declare `spec`'s parameters, check the start values, and refuse bad changes at run time.
+
+    Declared with dynamic typing so that `-p image_timeout:=3` (an integer) is taken as 3.0
+    instead of ending the process; the type and range are checked here instead, by one rule.
+    """
+    for name, p in spec.items():
+        node.declare_parameter(name, p.default, ParameterDescriptor(description=p.description, dynamic_typing=True))
+
+    def on_set(params) -> SetParametersResult:
+        for prm in params:
+            if prm.name in spec:
+                try:
+                    checked_parameter(spec, prm.name, prm.value)
+                except ConfigError as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(on_set)
+    for name in spec:
+        checked_parameter(spec, name, node.get_parameter(name).value)
+
+
+def checked_parameter(spec: dict[str, Param], name: str, value: Any) -> Any:
+    """`value` of parameter `name`, of its default's type and within its rule, else ConfigError."""
+    p = spec[name]
+    v = checked_value(value, p.default, f"parameter {name!r}")
+    if p.valid is not None and not p.valid(v):
+        raise ConfigError(f"parameter {name!r} must be {p.rule}, got {value!r}")
+    return v
 
 
 def spin_node(factory, args: list[str] | None = None) -> int:
-    """Create the node, spin it on a MultiThreadedExecutor, exit cleanly on Ctrl-C or shutdown."""
+    """Create the node, spin it on a MultiThreadedExecutor, exit cleanly on Ctrl-C or shutdown.
+
+    A bad parameter or config at start is one line on stderr and exit status 2.
+    """
     rclpy.init(args=args if args is not None else sys.argv)
     node = None
     try:
-        node = factory()
+        try:
+            node = factory()
+        except FdError as exc:
+            print(f"{factory.__name__}: error: {exc}", file=sys.stderr)
+            return 2
         executor = MultiThreadedExecutor(num_threads=4)
         executor.add_node(node)
         executor.spin()
@@ -30,12 +96,10 @@ def spin_node(factory, args: list[str] | None = None) -> int:
 def child_ros_env(domain: int) -> dict:
     """Environment for a node process on loopback DDS in its own domain, with fast discovery."""
     import os
-    from pathlib import Path
 
-    root = Path(__file__).resolve().parent.parent.parent
-    profile = root / "config" / "fastdds_fast_discovery.xml"
-    if not profile.exists():
-        profile = Path(sys.prefix) / "share" / "fd_active_recog" / "config" / "fastdds_fast_discovery.xml"
+    from ..cli import installed_config
+
+    profile = installed_config("fastdds_fast_discovery.xml")
     env = dict(os.environ)
     # A child that inherits the bootstrap flag without LD_LIBRARY_PATH cannot load rcl: let it bootstrap.
     env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import threading
 import time
+import traceback
 from collections import deque
 from pathlib import Path
 
@@ -22,6 +23,7 @@ from ..database import load_database, models_from_manifest
 from ..engine import Engine, result_document
 from ..errors import FdError
 from ..geometry import poses_close
+from ..nbv import Planner
 from .conversions import (
     array_to_image,
     camera_info_to_intrinsics,
@@ -31,7 +33,7 @@ from .conversions import (
     pose_to_matrix,
     stamp_ns,
 )
-from .node_main import spin_node
+from .node_main import Param, checked_parameter, declare_checked, spin_node
 from .qos import COMMAND, SENSOR
 
 
@@ -39,28 +41,40 @@ class EpisodeError(Exception):
     """An episode could not go on (no data in time, bad data); the message says why."""
 
 
+def _positive(v) -> bool:
+    return v > 0
+
+
+def _non_negative(v) -> bool:
+    return v >= 0
+
+
+PARAMETERS = {
+    "database": Param("", description="database file from fd-active-recog build-db"),
+    "params_file": Param("", description="active-recognition parameter YAML (config/active.yaml)"),
+    "planner": Param("nbv", lambda v: v in Planner.KINDS, "one of " + ", ".join(Planner.KINDS)),
+    "seed": Param(0, _non_negative, "an integer >= 0"),
+    "world_frame": Param("world", bool, "a frame name"),
+    "image_timeout": Param(5.0, _positive, "positive (seconds)", "s to wait for the first (image, pose) pair"),
+    "move_timeout": Param(20.0, _positive, "positive (seconds)", "s to wait for the camera to settle at a new view"),
+    "settle_frames": Param(2, lambda v: v >= 1, "an integer >= 1", "consecutive frames with a still camera"),
+    "settle_translation": Param(0.002, _non_negative, ">= 0 (metres)"),
+    "settle_rotation_deg": Param(0.5, _non_negative, ">= 0 (degrees)"),
+    "pair_tolerance": Param(0.001, _non_negative, ">= 0 (seconds)", "s between image and pose stamps"),
+    "refine_pose": Param(True),
+    # Reliable sensor subscriptions: nothing lost from a reliable source such as `bag play`,
+    # where best effort drops large images over loopback DDS under load; then only reliable
+    # publishers match.
+    "reliable": Param(False),
+}
+
+
 class RecognizerNode(Node):
     """Thin adapter: messages in, Engine calls, messages and a JSON answer out."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__("recognizer", **kwargs)
-        self.declare_parameter("database", "")
-        self.declare_parameter("params_file", "")
-        self.declare_parameter("planner", "nbv")
-        self.declare_parameter("seed", 0)
-        self.declare_parameter("world_frame", "world")
-        self.declare_parameter("image_timeout", 5.0)  # s to wait for the first (image, pose) pair
-        self.declare_parameter("move_timeout", 20.0)  # s to wait for the camera to settle at a new view
-        self.declare_parameter("settle_frames", 2)  # consecutive frames with a still camera
-        self.declare_parameter("settle_translation", 0.002)  # m
-        self.declare_parameter("settle_rotation_deg", 0.5)
-        self.declare_parameter("pair_tolerance", 0.001)  # s between image and pose stamps
-        self.declare_parameter("refine_pose", True)
-        # Reliable sensor subscriptions: nothing lost from a reliable source such as `bag play`,
-        # where best effort drops large images over loopback DDS under load; then only reliable
-        # publishers match.
-        self.declare_parameter("reliable", False)
-
+        declare_checked(self, PARAMETERS)
         sensors = MutuallyExclusiveCallbackGroup()
         # Reentrant: a second trigger must run (and be refused) while an episode holds the first.
         service = ReentrantCallbackGroup()
@@ -69,10 +83,11 @@ class RecognizerNode(Node):
         self._images: deque = deque(maxlen=30)
         self._poses: deque = deque(maxlen=300)
         self._camera_info: CameraInfo | None = None
-        sensor_qos = COMMAND if bool(self.get_parameter("reliable").value) else SENSOR
+        sensor_qos = COMMAND if bool(self._param("reliable")) else SENSOR
         self.create_subscription(Image, "camera/image_raw", self._on_image, sensor_qos, callback_group=sensors)
-        self.create_subscription(CompressedImage, "camera/image_raw/compressed", self._on_image, sensor_qos,
-                                 callback_group=sensors)
+        # image_transport's convention: the compressed stream lives under the (remapped) image topic.
+        self.create_subscription(CompressedImage, self.resolve_topic_name("camera/image_raw") + "/compressed",
+                                 self._on_image, sensor_qos, callback_group=sensors)
         self.create_subscription(CameraInfo, "camera/camera_info", self._on_info, sensor_qos, callback_group=sensors)
         self.create_subscription(PoseStamped, "camera/pose", self._on_pose, sensor_qos, callback_group=sensors)
         self.next_view_pub = self.create_publisher(PoseStamped, "next_view", COMMAND)
@@ -88,11 +103,14 @@ class RecognizerNode(Node):
         # Load the database now, so the first trigger does not spend seconds on it while frames
         # go by; a bad or missing database is reported here and again on every trigger.
         try:
-            if self.get_parameter("database").value:
+            if self._param("database"):
                 self._get_engine()
         except (FdError, OSError, ValueError) as exc:
             self.get_logger().error(f"database not loaded: {exc}")
         self.get_logger().info("ready: call ~/recognize to run an episode")
+
+    def _param(self, name: str):
+        return checked_parameter(PARAMETERS, name, self.get_parameter(name).value)
 
     # -- sensor side ----------------------------------------------------------------------
     def _on_image(self, msg: Image) -> None:
@@ -114,7 +132,7 @@ class RecognizerNode(Node):
     def _pairs_after(self, after_ns: int) -> list[tuple[int, Image, np.ndarray, int]]:
         """(stamp, image, T_world_cam) of images that arrived after `after_ns` with a pose of the
         same stamp."""
-        tol = int(self.get_parameter("pair_tolerance").value * 1e9)
+        tol = int(self._param("pair_tolerance") * 1e9)
         poses = list(self._poses)
         out = []
         for stamp, arrived, img in self._images:
@@ -128,9 +146,9 @@ class RecognizerNode(Node):
     def _wait_for_view(self, after_ns: int, timeout: float, settle: bool) -> tuple[int, Image, np.ndarray, int]:
         """The first (image, pose) pair after `after_ns`; with `settle`, the first one taken once the
         camera has stood still for `settle_frames` frames (the arm has arrived, or stopped short)."""
-        need = int(self.get_parameter("settle_frames").value) if settle else 1
-        max_t = float(self.get_parameter("settle_translation").value)
-        max_r = float(self.get_parameter("settle_rotation_deg").value)
+        need = int(self._param("settle_frames")) if settle else 1
+        max_t = float(self._param("settle_translation"))
+        max_r = float(self._param("settle_rotation_deg"))
         deadline = time.monotonic() + timeout
         with self._lock:
             while True:
@@ -157,30 +175,31 @@ class RecognizerNode(Node):
     def _get_engine(self) -> Engine:
         from ..cli import load_active_params
 
-        path = str(self.get_parameter("database").value)
+        path = str(self._param("database"))
         if not path:
             raise EpisodeError("parameter 'database' is not set")
-        params_file = str(self.get_parameter("params_file").value) or None
-        planner = str(self.get_parameter("planner").value)
+        params_file = str(self._param("params_file")) or None
+        planner = str(self._param("planner"))
         p = Path(path)
         key = (path, p.stat().st_mtime if p.exists() else None, params_file, planner)
         if self._engine is None or key != self._engine_key:
             db = load_database(path)
             params = load_active_params(params_file)
             models = None
-            if bool(self.get_parameter("refine_pose").value):
+            if bool(self._param("refine_pose")):
                 try:
                     models = models_from_manifest(db.manifest)
                 except FdError as exc:
                     self.get_logger().warn(f"final pose refinement off: {exc}")
-            self._engine = Engine(db, params, planner, int(self.get_parameter("seed").value), models)
+            self._engine = Engine(db, params, planner, int(self._param("seed")), models)
             self._engine_key = key
         return self._engine
 
     def _on_recognize(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         if not self._episode.acquire(blocking=False):
             response.success = False
-            response.message = json.dumps({"error": "an episode is already running; wait for its answer"})
+            response.message = json.dumps({"success": False,
+                                           "error": "an episode is already running; wait for its answer"})
             return response
         try:
             doc = self._run_episode()
@@ -188,6 +207,10 @@ class RecognizerNode(Node):
         except (EpisodeError, FdError, ValueError) as exc:
             self.get_logger().error(f"recognition failed: {exc}")
             doc = {"success": False, "error": str(exc)}
+            response.success = False
+        except Exception as exc:  # noqa: BLE001 - a bug must fail this episode, not the node
+            self.get_logger().error(f"recognition failed on an internal error:\n{traceback.format_exc()}")
+            doc = {"success": False, "error": f"internal error: {type(exc).__name__}: {exc}"}
             response.success = False
         finally:
             self._episode.release()
@@ -198,9 +221,9 @@ class RecognizerNode(Node):
         t0 = time.perf_counter()
         engine = self._get_engine()
         engine.reset()
-        world = str(self.get_parameter("world_frame").value)
+        world = str(self._param("world_frame"))
         after = self.get_clock().now().nanoseconds
-        stamp, img_msg, T, arrived = self._wait_for_view(after, float(self.get_parameter("image_timeout").value),
+        stamp, img_msg, T, arrived = self._wait_for_view(after, float(self._param("image_timeout")),
                                                          settle=False)
         views = []
         while True:
@@ -210,6 +233,9 @@ class RecognizerNode(Node):
                 raise EpisodeError("no camera_info received on camera/camera_info")
             camera = camera_info_to_intrinsics(info)
             image = compressed_to_array(img_msg) if isinstance(img_msg, CompressedImage) else image_to_array(img_msg)
+            if image.shape[:2] != (camera.height, camera.width):
+                raise EpisodeError(f"image is {image.shape[1]}x{image.shape[0]} but camera_info says "
+                                   f"{camera.width}x{camera.height}")
             step = engine.observe(image, camera, T)
             view = {"stamp_ns": stamp, "camera_pose": {"matrix": T.tolist()}}
             views.append(view)
@@ -224,7 +250,7 @@ class RecognizerNode(Node):
             self._publish_step(step, image, img_msg, stamp)
             self.get_logger().info(f"step {step.index}: {len(step.classes)} classes left, next view requested")
             stamp, img_msg, T, arrived = self._wait_for_view(
-                requested_at.nanoseconds, float(self.get_parameter("move_timeout").value), settle=True
+                requested_at.nanoseconds, float(self._param("move_timeout")), settle=True
             )
         result = engine.result()
         doc = result_document(result, views, time.perf_counter() - t0)
@@ -240,7 +266,7 @@ class RecognizerNode(Node):
         markers = MarkerArray()
         for i, h in enumerate(engine.tracker.hypotheses[:10]):
             m = Marker()
-            m.header.frame_id = str(self.get_parameter("world_frame").value)
+            m.header.frame_id = str(self._param("world_frame"))
             m.header.stamp = img_msg.header.stamp
             m.ns, m.id, m.type, m.action = "hypotheses", i, Marker.TEXT_VIEW_FACING, Marker.ADD
             m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in h.centre_world)

@@ -17,26 +17,29 @@ from ..geometry import make_transform, random_rotation
 from ..nbv import Reachability, camera_pose
 from ..viewsphere import view_sphere_for_count
 from .camera_source import CameraSourceNode
-from .node_main import spin_node
+from .node_main import Param, nonzero_vector, spin_node
 
 
 class VirtualCameraNode(CameraSourceNode):
     """Renders the object from the current camera pose and moves on request."""
 
+    EXTRA_PARAMETERS = {
+        "encoding": Param("rgb8", lambda v: v in ("rgb8", "bgr8"), "rgb8 or bgr8 (the rendered colour image)"),
+        "distance": Param(0.45, lambda v: 0 < v < 100, "a positive distance in metres"),
+        "start_direction": Param([0.5, 0.3, 0.8], nonzero_vector, "three numbers, not all zero"),
+        "elevation_min_deg": Param(10.0, lambda v: -90 <= v <= 90, "between -90 and 90 degrees"),
+        "elevation_max_deg": Param(85.0, lambda v: -90 <= v <= 90, "between -90 and 90 degrees"),
+    }
+
     def __init__(self, **kwargs) -> None:
         super().__init__("virtual_camera", rate=10.0, noise=3.0, with_depth=False, **kwargs)
-        self.declare_parameter("encoding", "rgb8")
-        self.declare_parameter("distance", 0.45)
-        self.declare_parameter("start_direction", [0.5, 0.3, 0.8])
-        self.declare_parameter("elevation_min_deg", 10.0)
-        self.declare_parameter("elevation_max_deg", 85.0)
         self.truth = Truth(self.model, make_transform(random_rotation(self.rng), np.zeros(3)))
         self.reach = Reachability(
-            elevation_min_deg=float(self.get_parameter("elevation_min_deg").value),
-            elevation_max_deg=float(self.get_parameter("elevation_max_deg").value),
-            distance=float(self.get_parameter("distance").value),
+            elevation_min_deg=float(self.param("elevation_min_deg")),
+            elevation_max_deg=float(self.param("elevation_max_deg")),
+            distance=float(self.param("distance")),
         )
-        start = np.asarray(self.get_parameter("start_direction").value, float)
+        start = np.asarray(self.param("start_direction"), float)
         self.pose = camera_pose(np.zeros(3), start / np.linalg.norm(start), self.reach.distance)
         self.get_logger().info(f"virtual camera around {self.model.name!r}")
         self.start()
@@ -44,10 +47,10 @@ class VirtualCameraNode(CameraSourceNode):
     def run(self) -> None:
         """Render from the latest requested pose at the node's rate."""
         # OpenGL contexts belong to one thread: all rendering happens here.
-        vcam = VirtualCamera(self.truth, self.camera, self.reach, self.rng, float(self.get_parameter("noise").value),
+        vcam = VirtualCamera(self.truth, self.camera, self.reach, self.rng, float(self.param("noise")),
                              view_sphere_for_count(1280).directions)
-        period = 1.0 / float(self.get_parameter("rate").value)
-        encoding = str(self.get_parameter("encoding").value)
+        period = 1.0 / float(self.param("rate"))
+        encoding = str(self.param("encoding"))
         while self.running:
             t0 = time.monotonic()
             request = self.take_request()
