@@ -236,8 +236,10 @@ def _check_consistency(p: Path, manifest: dict, a: dict) -> None:
             "cluster_start": a["cluster_start"].shape == (c + 1,) and int(a["cluster_start"][0]) == 0
             and int(a["cluster_start"][-1]) == t and bool((np.diff(a["cluster_start"]) >= 0).all()),
         }
-    except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
-        raise DatabaseError(f"{p} has an inconsistent manifest or arrays: {exc!r}") from None
+    except KeyError as exc:
+        raise DatabaseError(f"{p} is corrupt: its manifest lacks {exc.args[0]!r}") from None
+    except (TypeError, ValueError, AttributeError, IndexError) as exc:
+        raise DatabaseError(f"{p} has an inconsistent manifest or arrays: {exc}") from None
     bad = [name for name, ok in checks.items() if not ok]
     if problem or bad:
         raise DatabaseError(f"{p} is corrupt: {problem or 'bad ' + ', '.join(bad)}")
