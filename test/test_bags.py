@@ -116,6 +116,27 @@ def test_offline_recognition_of_a_bag(tmp_path, bunny_db, storage, compressed):
     assert len(doc["views"]) <= 2  # one view per still camera period
 
 
+@pytest.mark.parametrize("mode", ["FILE", "MESSAGE"])
+@pytest.mark.parametrize("storage", ["SQLITE3", "MCAP"])
+def test_zstd_compressed_bags_as_ros2_bag_record_writes_them(tmp_path, bunny_db, mode, storage):
+    """`ros2 bag record --compression-mode file|message --compression-format zstd`."""
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, Reader, StoragePlugin, Writer
+
+    db, models = bunny_db
+    synthetic_bag(tmp_path / "plain", model=next(m for m in models if m.name == "bunny"))
+    w = Writer(tmp_path / "z", version=8, storage_plugin=StoragePlugin[storage])
+    w.set_compression(CompressionMode[mode], CompressionFormat.ZSTD)
+    w.open()
+    with Reader(tmp_path / "plain") as r:
+        conns = {c.id: w.add_connection(c.topic, c.msgtype, typestore=typestore()) for c in r.connections}
+        for c, t, data in r.messages():
+            w.write(conns[c.id], t, data)
+    w.close()
+    frames, _ = read_frames(tmp_path / "z")
+    assert len(frames) == 6
+    assert recognize_bag(tmp_path / "z", Engine(db, models=models))["object"] == "bunny"
+
+
 def test_one_undecodable_frame_is_skipped_not_fatal(tmp_path, bunny_db):
     db, models = bunny_db
     bunny = next(m for m in models if m.name == "bunny")
