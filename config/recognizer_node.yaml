@@ -14,5 +14,6 @@ recognizer:
     settle_translation: 0.002 # m
     settle_rotation_deg: 0.5
     pair_tolerance: 0.001     # s between an image's stamp and its camera pose's stamp
+    pair_window: 0.2          # s: an image with no pose of its stamp takes the pose of a still stretch around it
     refine_pose: true         # refine the final pose on the seen silhouettes (meshes from the database)
     reliable: false           # reliable sensor subscriptions (lossless from `bag play`; only reliable publishers match)

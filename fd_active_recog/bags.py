@@ -214,6 +214,7 @@ def read_frames(
     """
     skipped = [] if skipped is None else skipped
     from .messages import camera_info_to_intrinsics, compressed_to_array, image_to_array, pose_to_matrix, stamp_ns
+    from .pose_pairing import PoseHistory
 
     reader = open_bag(Path(path))
     store = typestore()
@@ -230,7 +231,7 @@ def read_frames(
         usable = {"sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"}
         if not any(c.msgtype in usable for c in images):
             raise BagError(f"{image_topic} in {path} is of type {images[0].msgtype}, not an image")
-        pose_by_stamp: dict[int, np.ndarray] = {}
+        pose_history = PoseHistory()
         info = None
         raw_images = []
         used: list[tuple[int, np.ndarray]] = []
@@ -240,7 +241,10 @@ def read_frames(
             except Exception as exc:
                 raise BagError(f"{path}: cannot decode a {conn.msgtype} message on {conn.topic}: {exc}") from None
             if conn in poses:
-                pose_by_stamp[stamp_ns(msg.header.stamp)] = pose_to_matrix(msg.pose)
+                try:
+                    pose_history.add(stamp_ns(msg.header.stamp), pose_to_matrix(msg.pose))
+                except ValueError:
+                    skipped.append(f"camera pose at stamp {stamp_ns(msg.header.stamp)}: not a valid pose")
             elif conn in infos:
                 info = msg
             elif conn in steps:
@@ -253,7 +257,7 @@ def read_frames(
                 raw_images.append((stamp_ns(msg.header.stamp), conn.msgtype, msg, info))
         frames = []
         for stamp, msgtype, msg, info_at in raw_images:
-            T = pose_by_stamp.get(stamp)
+            T = pose_history.pose_at(stamp)
             if T is None or info_at is None:
                 continue
             try:

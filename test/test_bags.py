@@ -60,7 +60,7 @@ def info_msg(ns, cam):
 
 
 def synthetic_bag(path, storage="mcap", compressed=False, segment_seconds=60.0, frames=6, model=None,
-                  bad_frames=()):
+                  bad_frames=(), pose_offset_ns=0):
     """A bag of rendered frames of a known object from two still camera positions."""
     from fd_active_recog.episodes import Truth, VirtualCamera
     from fd_active_recog.nbv import Reachability
@@ -78,7 +78,7 @@ def synthetic_bag(path, storage="mcap", compressed=False, segment_seconds=60.0, 
         image, T = vcam.capture(camera_pose(np.zeros(3), d / np.linalg.norm(d), 0.45))
         ns = t + k * 100_000_000
         w.write("camera/camera_info", ns, info_msg(ns, cam))
-        w.write("camera/pose", ns, pose_msg(ns, T))
+        w.write("camera/pose", ns - pose_offset_ns, pose_msg(ns - pose_offset_ns, T))
         if compressed:
             ok, jpg = cv2.imencode(".png", cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
             w.write(image_topic, ns, serialise("sensor_msgs/msg/CompressedImage", header=header(ns), format="png",
@@ -135,6 +135,16 @@ def test_zstd_compressed_bags_as_ros2_bag_record_writes_them(tmp_path, bunny_db,
     frames, _ = read_frames(tmp_path / "z")
     assert len(frames) == 6
     assert recognize_bag(tmp_path / "z", Engine(db, models=models))["object"] == "bunny"
+
+
+def test_poses_on_their_own_clock_pair_with_images_taken_standing_still(tmp_path, bunny_db):
+    db, models = bunny_db
+    synthetic_bag(tmp_path / "o", model=next(m for m in models if m.name == "bunny"), pose_offset_ns=40_000_000)
+    frames, _ = read_frames(tmp_path / "o")
+    # Poses 40 ms before each image, 100 ms apart: images 2 (the camera moves after it) and 5 (no
+    # later pose) cannot be placed; the other four sit in still stretches.
+    assert len(frames) == 4
+    assert recognize_bag(tmp_path / "o", Engine(db, models=models))["object"] == "bunny"
 
 
 def test_one_undecodable_frame_is_skipped_not_fatal(tmp_path, bunny_db):

@@ -127,9 +127,18 @@ def test_image_of_another_size_than_camera_info(ros, world):
     assert not ok and "image is 320x240 but camera_info says 640x480" in doc["error"], ros.logs()
 
 
+def test_poses_stamped_on_their_own_tick_are_paired_while_the_camera_is_still(ros, world):
+    """An arm driver may stamp its poses on its own clock: no pose shares an image's stamp."""
+    publish_frames(ros, "rgb8", np.full((480, 640, 3), 70, np.uint8), pose_offset_ns=40_000_000)
+    recognizer(ros, world, "-p", "image_timeout:=4.0")
+    ok, doc = ros.trigger()
+    assert doc.get("stop_reason") == "no_object", (doc, ros.logs())  # paired, then judged: no object
+
+
 def publish_frames(ros, encoding: str, pixels: np.ndarray, seconds: float = 4.0,
-                   info_size: tuple[int, int] | None = None):
+                   info_size: tuple[int, int] | None = None, pose_offset_ns: int = 0):
     """Publish images of a given encoding with matching poses and camera_info from the test process."""
+    from builtin_interfaces.msg import Time
     from geometry_msgs.msg import PoseStamped
     from sensor_msgs.msg import CameraInfo, Image
 
@@ -152,7 +161,11 @@ def publish_frames(ros, encoding: str, pixels: np.ndarray, seconds: float = 4.0,
         img.header.stamp = stamp
         img.data = array.array("B", pixels.tobytes())
         pubs[1].publish(intrinsics_to_camera_info(cam, "cam", stamp))
-        pubs[2].publish(pose_stamped(T, "world", stamp))
+        if pose_offset_ns:
+            t = node.get_clock().now().nanoseconds - pose_offset_ns
+            pubs[2].publish(pose_stamped(T, "world", Time(sec=t // 10**9, nanosec=t % 10**9)))
+        else:
+            pubs[2].publish(pose_stamped(T, "world", stamp))
         pubs[0].publish(img)
 
     return node.create_timer(0.1, tick)

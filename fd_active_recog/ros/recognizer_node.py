@@ -24,6 +24,7 @@ from ..engine import Engine, result_document
 from ..errors import FdError
 from ..geometry import poses_close
 from ..nbv import Planner
+from ..pose_pairing import PoseHistory
 from .conversions import (
     array_to_image,
     camera_info_to_intrinsics,
@@ -61,6 +62,8 @@ PARAMETERS = {
     "settle_translation": Param(0.002, _non_negative, ">= 0 (metres)"),
     "settle_rotation_deg": Param(0.5, _non_negative, ">= 0 (degrees)"),
     "pair_tolerance": Param(0.001, _non_negative, ">= 0 (seconds)", "s between image and pose stamps"),
+    # An image with no pose of its stamp takes the pose of a still stretch around it, this wide.
+    "pair_window": Param(0.2, _non_negative, ">= 0 (seconds)", "s of still poses around an image's stamp"),
     "refine_pose": Param(True),
     # Reliable sensor subscriptions: nothing lost from a reliable source such as `bag play`,
     # where best effort drops large images over loopback DDS under load; then only reliable
@@ -81,7 +84,7 @@ class RecognizerNode(Node):
         self._lock = threading.Lock()
         self._new_frame = threading.Condition(self._lock)
         self._images: deque = deque(maxlen=30)
-        self._poses: deque = deque(maxlen=300)
+        self._poses = PoseHistory(max_poses=300)
         self._camera_info: CameraInfo | None = None
         sensor_qos = COMMAND if bool(self._param("reliable")) else SENSOR
         self.create_subscription(Image, "camera/image_raw", self._on_image, sensor_qos, callback_group=sensors)
@@ -121,8 +124,13 @@ class RecognizerNode(Node):
             self._new_frame.notify_all()
 
     def _on_pose(self, msg: PoseStamped) -> None:
+        try:
+            T = pose_to_matrix(msg.pose)
+        except ValueError as exc:
+            self.get_logger().warn(f"ignoring camera pose: {exc}", throttle_duration_sec=5.0)
+            return
         with self._lock:
-            self._poses.append((stamp_ns(msg.header.stamp), msg))
+            self._poses.add(stamp_ns(msg.header.stamp), T)
             self._new_frame.notify_all()
 
     def _on_info(self, msg: CameraInfo) -> None:
@@ -130,17 +138,20 @@ class RecognizerNode(Node):
             self._camera_info = msg
 
     def _pairs_after(self, after_ns: int) -> list[tuple[int, Image, np.ndarray, int]]:
-        """(stamp, image, T_world_cam) of images that arrived after `after_ns` with a pose of the
-        same stamp."""
-        tol = int(self._param("pair_tolerance") * 1e9)
-        poses = list(self._poses)
+        """(stamp, image, T_world_cam, arrival) of images that arrived after `after_ns` and whose
+        camera pose is known (same stamp, or a still stretch around it; see PoseHistory)."""
+        h = self._poses
+        h.tolerance_ns = int(self._param("pair_tolerance") * 1e9)
+        h.window_ns = int(self._param("pair_window") * 1e9)
+        h.still_translation = float(self._param("settle_translation"))
+        h.still_rotation_deg = float(self._param("settle_rotation_deg"))
         out = []
         for stamp, arrived, img in self._images:
             if arrived <= after_ns:
                 continue
-            match = [p for s, p in poses if abs(s - stamp) <= tol]
-            if match:
-                out.append((stamp, img, pose_to_matrix(match[-1].pose), arrived))
+            T = h.pose_at(stamp)
+            if T is not None:
+                out.append((stamp, img, T, arrived))
         return out
 
     def _wait_for_view(self, after_ns: int, timeout: float, settle: bool) -> tuple[int, Image, np.ndarray, int]:
