@@ -6,7 +6,7 @@ virtual_camera:
     object: ""                # empty: a random object of the config
     seed: 0                   # object choice and orientation
     rate: 10.0                # frames per second
-    encoding: rgb8            # rgb8, bgr8 or mono8
+    encoding: rgb8            # rgb8 or bgr8
     width: 640
     height: 480
     hfov_deg: 60.0

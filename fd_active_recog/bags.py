@@ -238,15 +238,19 @@ def read_frames(
         for conn, _t, data in reader.messages(connections=images + poses + infos + steps):
             try:
                 msg = store.deserialize_cdr(data, conn.msgtype)
-            except Exception as exc:
-                raise BagError(f"{path}: cannot decode a {conn.msgtype} message on {conn.topic}: {exc}") from None
+            except Exception as exc:  # rosbags raises several types for a damaged message
+                skipped.append(f"a {conn.msgtype} message on {conn.topic} cannot be decoded: {exc}")
+                continue
             if conn in poses:
                 try:
                     pose_history.add(stamp_ns(msg.header.stamp), pose_to_matrix(msg.pose))
                 except ValueError:
                     skipped.append(f"camera pose at stamp {stamp_ns(msg.header.stamp)}: not a valid pose")
             elif conn in infos:
-                info = msg
+                try:
+                    info = camera_info_to_intrinsics(msg)
+                except FdError as exc:  # e.g. an uncalibrated driver's all-zero K at start-up
+                    skipped.append(f"camera_info at stamp {stamp_ns(msg.header.stamp)}: {exc}")
             elif conn in steps:
                 import json
 
@@ -256,6 +260,7 @@ def read_frames(
             else:
                 raw_images.append((stamp_ns(msg.header.stamp), conn.msgtype, msg, info))
         frames = []
+        bad_images = 0
         for stamp, msgtype, msg, info_at in raw_images:
             T = pose_history.pose_at(stamp)
             if T is None or info_at is None:
@@ -263,11 +268,13 @@ def read_frames(
             try:
                 pixels = compressed_to_array(msg) if msgtype.endswith("CompressedImage") else image_to_array(msg)
             except ImageError as exc:
+                bad_images += 1
                 skipped.append(f"image at stamp {stamp}: {exc}")
                 continue
-            frames.append(Frame(stamp, pixels, T, camera_info_to_intrinsics(info_at)))
+            frames.append(Frame(stamp, pixels, T, info_at))
         if not frames and skipped:
-            raise BagError(f"{path}: none of its {len(skipped)} images can be used; the first: {skipped[0]}")
+            raise BagError(f"{path}: no usable image with a camera pose and camera_info among its {len(raw_images)} "
+                           f"images ({bad_images} undecodable; {len(skipped)} problems, the first: {skipped[0]})")
         return frames, used
     except FdError:
         raise
@@ -314,7 +321,8 @@ def recognize_bag(path: str | Path, engine, image_topic: str = "camera/image_raw
     skipped: list[str] = []
     frames, used = read_frames(path, image_topic, pose_topic, info_topic, skipped)
     if not frames:
-        raise BagError(f"{path} has no image with a camera pose of the same stamp")
+        raise BagError(f"{path} has no image with a camera pose (same stamp, or from a still camera) and "
+                       "a camera_info before it")
     views = [used_frame(frames, stamp, T) for stamp, T in used] or settled_frames(frames)
     engine.reset()
     taken = []
@@ -326,6 +334,6 @@ def recognize_bag(path: str | Path, engine, image_topic: str = "camera/image_raw
     doc = result_document(engine.result(), taken, time.perf_counter() - t0,
                           None if engine.done else "end_of_bag")
     doc["frames_in_bag"] = len(frames)
-    doc["frames_skipped"] = len(skipped)
+    doc["problems_skipped"] = len(skipped)  # undecodable images, invalid poses or camera_info, bad messages
     doc["skipped"] = skipped[:5]
     return doc

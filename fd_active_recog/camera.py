@@ -147,10 +147,15 @@ def intrinsics_from_dict(doc: dict) -> CameraIntrinsics:
     if not (K[0, 0] > 0 and K[1, 1] > 0):
         raise CameraInfoError(f"focal lengths must be positive and finite, got fx={K[0, 0]} fy={K[1, 1]} "
                               "(an uncalibrated camera sends zeros)")
-    if not np.allclose(K[2], [0.0, 0.0, 1.0]) or K[1, 0] != 0.0:
+    if np.allclose(K[2, :2], 0.0) and np.isfinite(K[2, 2]) and K[2, 2] > 0:
+        K = K / K[2, 2]  # a homogeneous matrix: any positive scale is the same camera
+    tiny = 1e-9 * max(abs(K[1, 1]), 1.0)
+    if not np.allclose(K[2], [0.0, 0.0, 1.0]) or abs(K[1, 0]) > tiny:
         raise CameraInfoError(f"camera_info: camera matrix must be [[fx, s, cx], [0, fy, cy], [0, 0, 1]], got "
                               f"{K.tolist()}")
-    if abs(K[0, 1]) > 1e-9 * max(abs(K[0, 0]), 1.0):
+    # The model has no skew; a calibration's residual skew of a thousandth of fx moves a pixel at
+    # the image edge by well under a pixel, so it is ignored, and anything larger refused.
+    if abs(K[0, 1]) > 1e-3 * abs(K[0, 0]):
         raise CameraInfoError(f"camera_info: a skewed camera matrix (K[0][1] = {K[0, 1]}) is not supported")
     dist_doc = doc.get("distortion_coefficients", doc.get("d", []))
     dist = dist_doc.get("data", []) if isinstance(dist_doc, dict) else dist_doc

@@ -202,8 +202,8 @@ def save_database(db: Database, out: Path) -> None:
 
 def cmd_build_db(args: argparse.Namespace) -> int:
     """Build a database file from meshes."""
-    check_output_file(args.out, args.meshes + ([args.config] if args.config else []))
     models, defaults = load_models(args)
+    check_output_file(args.out, args.meshes + ([args.config] if args.config else []))
     warn_about_scale(models)
     views = args.views if args.views is not None else config_views(defaults)
     sphere = view_sphere_for_count(views)

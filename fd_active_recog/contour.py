@@ -78,9 +78,10 @@ def validate_image(image: np.ndarray) -> np.ndarray:
     if image.dtype == np.uint8:
         out = image
     elif image.dtype == np.uint16:
-        # Scaled by the image's own maximum: 10- and 12-bit sensors fill only the low bits, and
-        # dropping the low byte would leave them a handful of grey levels.
-        peak = max(int(image.max()), 255)
+        # Scaled by the image's own bright end (99.9th percentile of a sparse sample, so one hot
+        # pixel does not set it): 10- and 12-bit sensors fill only the low bits, and dropping the
+        # low byte would leave them a handful of grey levels.
+        peak = max(int(np.percentile(image[::4, ::4], 99.9)), 255)
         out = cv2.convertScaleAbs(image, alpha=255.0 / peak)
     elif np.issubdtype(image.dtype, np.floating):
         if not np.isfinite(image).all():

@@ -159,6 +159,13 @@ class Database:
 
 
 def _umask() -> int:
+    # Linux reports it without changing it; os.umask would, for a moment, for every thread.
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
@@ -238,7 +245,7 @@ def _check_consistency(p: Path, manifest: dict, a: dict) -> None:
         }
     except KeyError as exc:
         raise DatabaseError(f"{p} is corrupt: its manifest lacks {exc.args[0]!r}") from None
-    except (TypeError, ValueError, AttributeError, IndexError) as exc:
+    except (TypeError, ValueError, AttributeError, IndexError, OverflowError) as exc:
         raise DatabaseError(f"{p} has an inconsistent manifest or arrays: {exc}") from None
     bad = [name for name, ok in checks.items() if not ok]
     if problem or bad:

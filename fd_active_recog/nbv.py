@@ -48,9 +48,9 @@ def _direction_table(rows) -> tuple[tuple[float, float, float], ...]:
     try:
         table = tuple(tuple(float(x) for x in d) for d in rows)
     except (TypeError, ValueError):
-        raise ConfigError("reachability.table must be a list of [x, y, z] directions") from None
+        raise ConfigError("reachability directions must be a list of [x, y, z]") from None
     if any(len(d) != 3 or not np.isfinite(d).all() or not np.linalg.norm(d) > 0 for d in table):
-        raise ConfigError("reachability.table must be a list of non-zero [x, y, z] directions")
+        raise ConfigError("reachability directions must be a list of non-zero [x, y, z]")
     return table
 
 
@@ -82,7 +82,8 @@ class Reachability:
     @classmethod
     def from_dict(cls, doc: dict | None) -> Reachability:
         """From a mapping (the `reachability` block of config/active.yaml)."""
-        return params_from_mapping(cls, doc, "reachability", table=_direction_table)
+        return params_from_mapping(cls, doc, "reachability", table=_direction_table,
+                                   blocked=lambda rows: [np.asarray(d) for d in _direction_table(rows)])
 
     def mask(self, directions: np.ndarray) -> np.ndarray:
         """True for each reachable unit direction (n, 3)."""

@@ -20,7 +20,7 @@ from std_msgs.msg import String
 from fd_active_recog.geometry import make_transform, rot_z
 from fd_active_recog.nbv import camera_pose
 from fd_active_recog.ros.camera_source import CameraSourceNode
-from fd_active_recog.ros.node_main import Param, nonzero_vector, spin_node
+from fd_active_recog.ros.node_main import Param, finite_vector, nonzero_vector, positive, spin_node
 from fd_active_recog.ros.qos import COMMAND
 from fd_active_recog.viewsphere import view_sphere_for_count
 
@@ -51,10 +51,9 @@ class SimArmNode(CameraSourceNode):
     """pybullet arm + camera behind the camera topics and `next_view`."""
 
     EXTRA_PARAMETERS = {
-        "base_xy": Param([-0.5, 0.0], lambda v: len(v) == 2 and np.isfinite(np.asarray(v, float)).all(),
-                         "two numbers (metres)"),
-        "joint_speed": Param(1.5, lambda v: v > 0, "positive (rad/s of the fastest joint)"),
-        "look_distance": Param(0.45, lambda v: v > 0, "positive (metres; where a request looks along its z axis)"),
+        "base_xy": Param([-0.5, 0.0], finite_vector(2), "two numbers (metres)"),
+        "joint_speed": Param(1.5, positive, "positive (rad/s of the fastest joint)"),
+        "look_distance": Param(0.45, positive, "positive (metres; where a request looks along its z axis)"),
         "start_direction": Param([0.0, 0.5, 0.85], nonzero_vector, "three numbers, not all zero"),
     }
 

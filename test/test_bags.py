@@ -155,7 +155,7 @@ def test_one_undecodable_frame_is_skipped_not_fatal(tmp_path, bunny_db):
     frames, _ = read_frames(tmp_path / "one", skipped=skipped)
     assert len(frames) == 5 and len(skipped) == 1 and "yuv422" in skipped[0]
     synthetic_bag(tmp_path / "all", model=bunny, bad_frames=range(6))
-    with pytest.raises(BagError, match="none of its 6 images"):
+    with pytest.raises(BagError, match=r"among its 6 images \(6 undecodable"):
         read_frames(tmp_path / "all")
 
 

@@ -75,6 +75,17 @@ roi: {x_offset: 100, y_offset: 50, height: 800, width: 1000, do_rectify: false}
     assert (cam.fx, cam.fy, cam.cx, cam.cy) == (500.0, 500.0, 270.0, 215.0)
 
 
+def test_real_calibrations_with_float_noise_residual_skew_or_scaled_k_are_accepted():
+    from fd_active_recog.camera import intrinsics_from_dict
+
+    for k in ([500, 0, 320, 1e-17, 500, 240, 0, 0, 1], [500, 0.3, 320, 0, 500, 240, 0, 0, 1],
+              [1000, 0, 640, 0, 1000, 480, 0, 0, 2]):
+        cam = intrinsics_from_dict({"width": 640, "height": 480, "k": k, "d": []})
+        assert (cam.fx, cam.cx, cam.cy) == (500.0, 320.0, 240.0)
+    with pytest.raises(CameraInfoError, match="skew"):
+        intrinsics_from_dict({"width": 640, "height": 480, "k": [500, 5, 320, 0, 500, 240, 0, 0, 1]})
+
+
 def test_yaml_errors_are_one_line(tmp_path):
     p = tmp_path / "broken.yaml"
     p.write_text("image_width: [640\nimage_height: 480\n")

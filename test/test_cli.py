@@ -158,7 +158,8 @@ def test_parameter_file_matches_the_defaults_and_bad_keys_fail(tmp_path):
     from fd_active_recog.cli import load_active_params
 
     for text, key in [("{max_views: two}", "max_views"), ("{planner: {min_energy: x}}", "min_energy"),
-                      ("{reachability: {table: [[1, 0]]}}", "table"), ("{recognizer: 3}", "recognizer")]:
+                      ("{reachability: {table: [[1, 0]]}}", "reachability"), ("{recognizer: 3}", "recognizer"),
+                      ("{reachability: {blocked: [1, 2]}}", "reachability")]:
         (tmp_path / "a.yaml").write_text(f"active: {text}")
         with pytest.raises(ConfigError, match=key):
             load_active_params(str(tmp_path / "a.yaml"))

@@ -57,3 +57,18 @@ def test_memory_is_bounded():
     for k in range(50):
         h.add(k, pose(0.0))
     assert len(h) == 10 and h.stamps[0] == 40
+
+
+def test_node_parameter_rules_never_raise():
+    """A rule that cannot read a value (a list of strings for a position) is a refusal, not a crash."""
+    import pytest
+
+    from fd_active_recog.errors import ConfigError
+    from fd_active_recog.ros.node_main import Param, checked_parameter, finite_vector, positive
+
+    spec = {"base_xy": Param([-0.5, 0.0], finite_vector(2), "two numbers"), "timeout": Param(5.0, positive, "> 0")}
+    for name, value in (("base_xy", ["a", "b"]), ("base_xy", [True, False]), ("base_xy", [1.0]),
+                        ("timeout", float("inf")), ("timeout", 0.0)):
+        with pytest.raises(ConfigError, match=name):
+            checked_parameter(spec, name, value)
+    assert checked_parameter(spec, "timeout", 3) == 3.0

@@ -17,7 +17,7 @@ from ..cli import default_config_path
 from ..errors import ConfigError
 from ..models import ObjectModel, load_objects_config
 from .conversions import array_to_image, intrinsics_to_camera_info, pose_stamped, pose_to_matrix
-from .node_main import Param, checked_parameter, declare_checked
+from .node_main import Param, checked_parameter, declare_checked, non_negative
 from .qos import COMMAND, SENSOR
 
 
@@ -40,7 +40,7 @@ class CameraSourceNode(Node):
             "width": Param(640, lambda v: 16 <= v <= 8192, "between 16 and 8192 pixels"),
             "height": Param(480, lambda v: 16 <= v <= 8192, "between 16 and 8192 pixels"),
             "hfov_deg": Param(60.0, lambda v: 1 <= v <= 170, "between 1 and 170 degrees"),
-            "noise": Param(noise, lambda v: v >= 0, ">= 0 (grey levels)"),
+            "noise": Param(noise, non_negative, ">= 0 (grey levels)"),
             "frame_id": Param("camera_optical", bool, "a frame name"),
             "world_frame": Param("world", bool, "a frame name"),
             "reliable": Param(False, description="reliable camera streams (e.g. for lossless recording)"),

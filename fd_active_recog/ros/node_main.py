@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -26,13 +27,32 @@ class Param:
     description: str = ""
 
 
+def finite_vector(n: int) -> Callable[[Any], bool]:
+    """A rule: `n` finite numbers (booleans are not numbers here)."""
+    def valid(v) -> bool:
+        if not isinstance(v, list | tuple) or len(v) != n or any(isinstance(x, bool) for x in v):
+            return False
+        try:
+            return bool(np.isfinite(np.asarray(v, dtype=float)).all())
+        except (TypeError, ValueError):
+            return False
+
+    return valid
+
+
 def nonzero_vector(v) -> bool:
     """A rule: three finite numbers, not all zero (a direction)."""
-    try:
-        a = np.asarray(v, dtype=float)
-    except (TypeError, ValueError):
-        return False
-    return a.shape == (3,) and bool(np.isfinite(a).all()) and bool(np.linalg.norm(a) > 0)
+    return finite_vector(3)(v) and bool(np.linalg.norm(np.asarray(v, dtype=float)) > 0)
+
+
+def positive(v) -> bool:
+    """A rule: a finite number > 0."""
+    return math.isfinite(v) and v > 0
+
+
+def non_negative(v) -> bool:
+    """A rule: a finite number >= 0."""
+    return math.isfinite(v) and v >= 0
 
 
 def declare_checked(node, spec: dict[str, Param]) -> None:
@@ -62,7 +82,11 @@ def checked_parameter(spec: dict[str, Param], name: str, value: Any) -> Any:
     """`value` of parameter `name`, of its default's type and within its rule, else ConfigError."""
     p = spec[name]
     v = checked_value(value, p.default, f"parameter {name!r}")
-    if p.valid is not None and not p.valid(v):
+    try:
+        ok = p.valid is None or bool(p.valid(v))
+    except (TypeError, ValueError):  # a rule that cannot even read the value
+        ok = False
+    if not ok:
         raise ConfigError(f"parameter {name!r} must be {p.rule}, got {value!r}")
     return v
 

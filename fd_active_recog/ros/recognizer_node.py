@@ -34,7 +34,7 @@ from .conversions import (
     pose_to_matrix,
     stamp_ns,
 )
-from .node_main import Param, checked_parameter, declare_checked, spin_node
+from .node_main import Param, checked_parameter, declare_checked, non_negative, positive, spin_node
 from .qos import COMMAND, SENSOR
 
 
@@ -42,28 +42,21 @@ class EpisodeError(Exception):
     """An episode could not go on (no data in time, bad data); the message says why."""
 
 
-def _positive(v) -> bool:
-    return v > 0
-
-
-def _non_negative(v) -> bool:
-    return v >= 0
-
-
 PARAMETERS = {
     "database": Param("", description="database file from fd-active-recog build-db"),
     "params_file": Param("", description="active-recognition parameter YAML (config/active.yaml)"),
     "planner": Param("nbv", lambda v: v in Planner.KINDS, "one of " + ", ".join(Planner.KINDS)),
-    "seed": Param(0, _non_negative, "an integer >= 0"),
+    "seed": Param(0, lambda v: v >= 0, "an integer >= 0"),
     "world_frame": Param("world", bool, "a frame name"),
-    "image_timeout": Param(5.0, _positive, "positive (seconds)", "s to wait for the first (image, pose) pair"),
-    "move_timeout": Param(20.0, _positive, "positive (seconds)", "s to wait for the camera to settle at a new view"),
+    "image_timeout": Param(5.0, positive, "positive (seconds)", "s to wait for the first (image, pose) pair"),
+    "move_timeout": Param(20.0, positive, "positive (seconds)", "s to wait for the camera to settle at a new view"),
     "settle_frames": Param(2, lambda v: v >= 1, "an integer >= 1", "consecutive frames with a still camera"),
-    "settle_translation": Param(0.002, _non_negative, ">= 0 (metres)"),
-    "settle_rotation_deg": Param(0.5, _non_negative, ">= 0 (degrees)"),
-    "pair_tolerance": Param(0.001, _non_negative, ">= 0 (seconds)", "s between image and pose stamps"),
+    # Strict limits (`poses_close` uses <): 0 would mean the camera is never still.
+    "settle_translation": Param(0.002, positive, "positive (metres)"),
+    "settle_rotation_deg": Param(0.5, positive, "positive (degrees)"),
+    "pair_tolerance": Param(0.001, non_negative, ">= 0 (seconds)", "s between image and pose stamps"),
     # An image with no pose of its stamp takes the pose of a still stretch around it, this wide.
-    "pair_window": Param(0.2, _non_negative, ">= 0 (seconds)", "s of still poses around an image's stamp"),
+    "pair_window": Param(0.2, non_negative, ">= 0 (seconds)", "s of still poses around an image's stamp"),
     "refine_pose": Param(True),
     # Reliable sensor subscriptions: nothing lost from a reliable source such as `bag play`,
     # where best effort drops large images over loopback DDS under load; then only reliable

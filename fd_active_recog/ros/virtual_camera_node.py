@@ -17,7 +17,7 @@ from ..geometry import make_transform, random_rotation
 from ..nbv import Reachability, camera_pose
 from ..viewsphere import view_sphere_for_count
 from .camera_source import CameraSourceNode
-from .node_main import Param, nonzero_vector, spin_node
+from .node_main import Param, nonzero_vector, positive, spin_node
 
 
 class VirtualCameraNode(CameraSourceNode):
@@ -25,7 +25,7 @@ class VirtualCameraNode(CameraSourceNode):
 
     EXTRA_PARAMETERS = {
         "encoding": Param("rgb8", lambda v: v in ("rgb8", "bgr8"), "rgb8 or bgr8 (the rendered colour image)"),
-        "distance": Param(0.45, lambda v: 0 < v < 100, "a positive distance in metres"),
+        "distance": Param(0.45, lambda v: positive(v) and v < 100, "a positive distance in metres"),
         "start_direction": Param([0.5, 0.3, 0.8], nonzero_vector, "three numbers, not all zero"),
         "elevation_min_deg": Param(10.0, lambda v: -90 <= v <= 90, "between -90 and 90 degrees"),
         "elevation_max_deg": Param(85.0, lambda v: -90 <= v <= 90, "between -90 and 90 degrees"),
