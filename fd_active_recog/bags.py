@@ -14,6 +14,7 @@ import yaml
 from .camera import CameraIntrinsics
 from .errors import BagError, FdError, ImageError
 from .geometry import poses_close
+from .pose_pairing import STILL_ROTATION_DEG, STILL_TRANSLATION, PoseHistory
 
 # What `bag record` takes by default: the camera side and the recognizer's outputs.
 DEFAULT_TOPICS = {
@@ -206,7 +207,7 @@ def read_frames(
     info_topic: str = "camera/camera_info",
     skipped: list[str] | None = None,
 ) -> tuple[list[Frame], list[tuple[int, np.ndarray]]]:
-    """Frames (image + same-stamp pose + latest camera_info) in time order, and the (stamp,
+    """Frames (image + its camera pose, see PoseHistory + latest camera_info) in time order, and the (stamp,
     camera pose) of each view the recognizer used (from its `~/steps` records), if recorded.
 
     An image that cannot be decoded is left out (and described in `skipped`): one bad frame must
@@ -214,7 +215,6 @@ def read_frames(
     """
     skipped = [] if skipped is None else skipped
     from .messages import camera_info_to_intrinsics, compressed_to_array, image_to_array, pose_to_matrix, stamp_ns
-    from .pose_pairing import PoseHistory
 
     reader = open_bag(Path(path))
     store = typestore()
@@ -284,8 +284,8 @@ def read_frames(
         reader.close()
 
 
-def settled_frames(frames: list[Frame], settle_frames: int = 2, translation: float = 0.002,
-                   rotation_deg: float = 0.5) -> list[Frame]:
+def settled_frames(frames: list[Frame], settle_frames: int = 2, translation: float = STILL_TRANSLATION,
+                   rotation_deg: float = STILL_ROTATION_DEG) -> list[Frame]:
     """One frame per period in which the camera stood still (the views an episode used)."""
     out: list[Frame] = []
     run = 1

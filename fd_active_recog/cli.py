@@ -19,7 +19,7 @@ from .errors import ConfigError, FdError, ImageError
 from .models import ObjectModel, load_mesh_model, load_objects_config
 from .recognizer import RecognizerParams, SingleViewRecognizer, ViewResult
 from .viewsphere import view_sphere_for_count
-from .yamlfile import params_from_mapping, read_yaml
+from .yamlfile import non_negative, params_from_mapping, positive, read_yaml
 
 PACKAGE_ROOT = Path(__file__).resolve().parent.parent
 
@@ -34,23 +34,23 @@ class OneLineParser(argparse.ArgumentParser):
         sys.exit(2)
 
 
-def _number(kind: type, low: float, low_ok: bool, what: str):
+def _number(kind: type, valid, what: str):
     def parse(text: str):
         try:
             value = kind(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
-        if not (np.isfinite(value) and (value >= low if low_ok else value > low)):
+        if not valid(value):
             raise argparse.ArgumentTypeError(f"must be {what}, got {text}")
         return value
 
     return parse
 
 
-positive_int = _number(int, 0, False, "a positive integer")
-nonnegative_int = _number(int, 0, True, "an integer >= 0")
-positive_float = _number(float, 0.0, False, "a positive finite number")
-nonnegative_float = _number(float, 0.0, True, "a finite number >= 0")
+positive_int = _number(int, positive, "a positive integer")
+nonnegative_int = _number(int, non_negative, "an integer >= 0")
+positive_float = _number(float, positive, "a positive finite number")
+nonnegative_float = _number(float, non_negative, "a finite number >= 0")
 
 
 def installed_config(name: str) -> Path:

@@ -14,12 +14,18 @@ import numpy as np
 
 from .geometry import poses_close
 
+# Defaults shared by the recognizer node's parameters and bag replay.
+PAIR_TOLERANCE_S = 0.001  # an image and a pose this close in stamp belong together
+PAIR_WINDOW_S = 0.2  # how far a still stretch around an image may reach
+STILL_TRANSLATION = 0.002  # metres: a camera moving less than this between frames stands still
+STILL_ROTATION_DEG = 0.5
+
 
 class PoseHistory:
     """Camera poses in stamp order, answering "which pose was this image taken from?"."""
 
-    def __init__(self, tolerance_ns: int = 1_000_000, window_ns: int = 200_000_000,
-                 still_translation: float = 0.002, still_rotation_deg: float = 0.5,
+    def __init__(self, tolerance_ns: int = round(PAIR_TOLERANCE_S * 1e9), window_ns: int = round(PAIR_WINDOW_S * 1e9),
+                 still_translation: float = STILL_TRANSLATION, still_rotation_deg: float = STILL_ROTATION_DEG,
                  max_poses: int | None = None) -> None:
         self.max_poses = max_poses
         self.tolerance_ns = tolerance_ns

@@ -41,11 +41,10 @@ class RecognizerParams:
     def __post_init__(self) -> None:
         if self.identify_ratio < 1 or self.fine_ratio < 1:
             raise ConfigError("identify_ratio and fine_ratio must be >= 1")
-        counts = {"max_pose_candidates": self.max_pose_candidates, "max_candidates": self.max_candidates,
-                  "views_per_object": self.views_per_object, "refine_objects": self.refine_objects}
-        for name, value in counts.items():
-            if value < (0 if name == "refine_objects" else 1):
-                raise ConfigError(f"recognizer.{name} must be >= {0 if name == 'refine_objects' else 1}, got {value}")
+        minimum = {"max_pose_candidates": 1, "max_candidates": 1, "views_per_object": 1, "refine_objects": 0}
+        for name, low in minimum.items():
+            if getattr(self, name) < low:
+                raise ConfigError(f"recognizer.{name} must be >= {low}, got {getattr(self, name)}")
         if min(self.epsilon, self.identify_floor, self.fine_floor, self.size_weight) < 0 or self.size_tolerance <= 0:
             raise ConfigError("recognizer: epsilon, the floors and size_weight must be >= 0, size_tolerance > 0")
 

@@ -8,6 +8,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from .errors import ConfigError, FdError
@@ -95,3 +96,32 @@ def checked_value(value: Any, default: Any, name: str) -> Any:
             raise wrong("a list")
         return value
     return value
+
+
+# Range rules for checked values (node parameters, command-line numbers).
+def finite_vector(n: int) -> Callable[[Any], bool]:
+    """A rule: `n` finite numbers (booleans are not numbers here)."""
+    def valid(v) -> bool:
+        if not isinstance(v, list | tuple) or len(v) != n or any(isinstance(x, bool) for x in v):
+            return False
+        try:
+            return bool(np.isfinite(np.asarray(v, dtype=float)).all())
+        except (TypeError, ValueError):
+            return False
+
+    return valid
+
+
+def nonzero_vector(v) -> bool:
+    """A rule: three finite numbers, not all zero (a direction)."""
+    return finite_vector(3)(v) and bool(np.linalg.norm(np.asarray(v, dtype=float)) > 0)
+
+
+def positive(v) -> bool:
+    """A rule: a finite number > 0."""
+    return math.isfinite(v) and v > 0
+
+
+def non_negative(v) -> bool:
+    """A rule: a finite number >= 0."""
+    return math.isfinite(v) and v >= 0

@@ -20,9 +20,10 @@ from std_msgs.msg import String
 from fd_active_recog.geometry import make_transform, rot_z
 from fd_active_recog.nbv import camera_pose
 from fd_active_recog.ros.camera_source import CameraSourceNode
-from fd_active_recog.ros.node_main import Param, finite_vector, nonzero_vector, positive, spin_node
+from fd_active_recog.ros.node_main import Param, spin_node
 from fd_active_recog.ros.qos import COMMAND
 from fd_active_recog.viewsphere import view_sphere_for_count
+from fd_active_recog.yamlfile import finite_vector, nonzero_vector, positive
 
 
 def segmentation_iou(frame) -> float:

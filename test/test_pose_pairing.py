@@ -64,7 +64,8 @@ def test_node_parameter_rules_never_raise():
     import pytest
 
     from fd_active_recog.errors import ConfigError
-    from fd_active_recog.ros.node_main import Param, checked_parameter, finite_vector, positive
+    from fd_active_recog.ros.node_main import Param, checked_parameter
+    from fd_active_recog.yamlfile import finite_vector, positive
 
     spec = {"base_xy": Param([-0.5, 0.0], finite_vector(2), "two numbers"), "timeout": Param(5.0, positive, "> 0")}
     for name, value in (("base_xy", ["a", "b"]), ("base_xy", [True, False]), ("base_xy", [1.0]),

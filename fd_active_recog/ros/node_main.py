@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import math
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
@@ -25,34 +23,6 @@ class Param:
     valid: Callable[[Any], bool] | None = None
     rule: str = ""
     description: str = ""
-
-
-def finite_vector(n: int) -> Callable[[Any], bool]:
-    """A rule: `n` finite numbers (booleans are not numbers here)."""
-    def valid(v) -> bool:
-        if not isinstance(v, list | tuple) or len(v) != n or any(isinstance(x, bool) for x in v):
-            return False
-        try:
-            return bool(np.isfinite(np.asarray(v, dtype=float)).all())
-        except (TypeError, ValueError):
-            return False
-
-    return valid
-
-
-def nonzero_vector(v) -> bool:
-    """A rule: three finite numbers, not all zero (a direction)."""
-    return finite_vector(3)(v) and bool(np.linalg.norm(np.asarray(v, dtype=float)) > 0)
-
-
-def positive(v) -> bool:
-    """A rule: a finite number > 0."""
-    return math.isfinite(v) and v > 0
-
-
-def non_negative(v) -> bool:
-    """A rule: a finite number >= 0."""
-    return math.isfinite(v) and v >= 0
 
 
 def declare_checked(node, spec: dict[str, Param]) -> None:

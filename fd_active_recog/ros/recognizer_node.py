@@ -24,7 +24,8 @@ from ..engine import Engine, result_document
 from ..errors import FdError
 from ..geometry import poses_close
 from ..nbv import Planner
-from ..pose_pairing import PoseHistory
+from ..pose_pairing import PAIR_TOLERANCE_S, PAIR_WINDOW_S, STILL_ROTATION_DEG, STILL_TRANSLATION, PoseHistory
+from ..yamlfile import non_negative, positive
 from .conversions import (
     array_to_image,
     camera_info_to_intrinsics,
@@ -34,7 +35,7 @@ from .conversions import (
     pose_to_matrix,
     stamp_ns,
 )
-from .node_main import Param, checked_parameter, declare_checked, non_negative, positive, spin_node
+from .node_main import Param, checked_parameter, declare_checked, spin_node
 from .qos import COMMAND, SENSOR
 
 
@@ -52,11 +53,11 @@ PARAMETERS = {
     "move_timeout": Param(20.0, positive, "positive (seconds)", "s to wait for the camera to settle at a new view"),
     "settle_frames": Param(2, lambda v: v >= 1, "an integer >= 1", "consecutive frames with a still camera"),
     # Strict limits (`poses_close` uses <): 0 would mean the camera is never still.
-    "settle_translation": Param(0.002, positive, "positive (metres)"),
-    "settle_rotation_deg": Param(0.5, positive, "positive (degrees)"),
-    "pair_tolerance": Param(0.001, non_negative, ">= 0 (seconds)", "s between image and pose stamps"),
+    "settle_translation": Param(STILL_TRANSLATION, positive, "positive (metres)"),
+    "settle_rotation_deg": Param(STILL_ROTATION_DEG, positive, "positive (degrees)"),
+    "pair_tolerance": Param(PAIR_TOLERANCE_S, non_negative, ">= 0 (seconds)", "s between image and pose stamps"),
     # An image with no pose of its stamp takes the pose of a still stretch around it, this wide.
-    "pair_window": Param(0.2, non_negative, ">= 0 (seconds)", "s of still poses around an image's stamp"),
+    "pair_window": Param(PAIR_WINDOW_S, non_negative, ">= 0 (seconds)", "s of still poses around an image's stamp"),
     "refine_pose": Param(True),
     # Reliable sensor subscriptions: nothing lost from a reliable source such as `bag play`,
     # where best effort drops large images over loopback DDS under load; then only reliable
@@ -134,10 +135,6 @@ class RecognizerNode(Node):
         """(stamp, image, T_world_cam, arrival) of images that arrived after `after_ns` and whose
         camera pose is known (same stamp, or a still stretch around it; see PoseHistory)."""
         h = self._poses
-        h.tolerance_ns = int(self._param("pair_tolerance") * 1e9)
-        h.window_ns = int(self._param("pair_window") * 1e9)
-        h.still_translation = float(self._param("settle_translation"))
-        h.still_rotation_deg = float(self._param("settle_rotation_deg"))
         out = []
         for stamp, arrived, img in self._images:
             if arrived <= after_ns:
@@ -155,6 +152,11 @@ class RecognizerNode(Node):
         max_r = float(self._param("settle_rotation_deg"))
         deadline = time.monotonic() + timeout
         with self._lock:
+            # Parameters may change between views: each wait pairs with the current ones.
+            h = self._poses
+            h.tolerance_ns = int(self._param("pair_tolerance") * 1e9)
+            h.window_ns = int(self._param("pair_window") * 1e9)
+            h.still_translation, h.still_rotation_deg = max_t, max_r
             while True:
                 pairs = self._pairs_after(after_ns)
                 # camera_info can arrive just after the first image of the same stamp.

@@ -16,8 +16,9 @@ from ..episodes import Truth, VirtualCamera
 from ..geometry import make_transform, random_rotation
 from ..nbv import Reachability, camera_pose
 from ..viewsphere import view_sphere_for_count
+from ..yamlfile import nonzero_vector, positive
 from .camera_source import CameraSourceNode
-from .node_main import Param, nonzero_vector, positive, spin_node
+from .node_main import Param, spin_node
 
 
 class VirtualCameraNode(CameraSourceNode):
