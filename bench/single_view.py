@@ -32,14 +32,16 @@ from fd_active_recog.recognizer import RecognizerParams, SingleViewRecognizer
 from fd_active_recog.viewsphere import view_sphere_for_count
 
 
-def evaluate(db, images, symmetric, params: RecognizerParams, use_distance: bool = False) -> dict:
-    rec = SingleViewRecognizer(db, params)
+def evaluate(db, images, symmetric, params: RecognizerParams, use_distance: bool = False, models=None) -> dict:
+    """Accuracy and time figures of one configuration; `models` turn on the verification."""
+    rec = SingleViewRecognizer(db, params, models)
     sphere = view_sphere_for_count(len(db.directions))
     top1 = recall = 0
     set_sizes, rot_err, inplane_err, scale_err, ious, view_angles = [], [], [], [], [], []
     stage_ms: dict[str, list[float]] = {}
     by_name = {ti.model.name: ti.model for ti in images}
     miss_ious: list[float] = []  # how well each wrong top-1 answer explains the true silhouette
+    verified_ms: list[float] = []
     for ti in images[:10]:
         # Warm-up, untimed: a running node is past its first calls (imports, caches, allocator).
         rec.recognize(ti.scene.image, CAMERA, ti.distance if use_distance else None)
@@ -48,6 +50,8 @@ def evaluate(db, images, symmetric, params: RecognizerParams, use_distance: bool
         r = rec.recognize(scene.image, CAMERA, ti.distance if use_distance else None)
         for k, v in r.timings_ms.items():
             stage_ms.setdefault(k, []).append(v)
+        if r.verified:
+            verified_ms.append(r.timings_ms["total"])
         objs = r.objects
         set_sizes.append(len(objs))
         top1 += bool(objs) and objs[0] == m.name
@@ -85,7 +89,15 @@ def evaluate(db, images, symmetric, params: RecognizerParams, use_distance: bool
         "total_ms_med": med["total"],
         "total_ms_p95": float(np.percentile(stage_ms["total"], 95)),
         "stages_ms_med": {k: round(v, 3) for k, v in med.items()},
+        "verified_share": len(verified_ms) / n,
+        "verified_ms_med": float(np.median(verified_ms)) if verified_ms else None,
+        "verified_ms_p95": float(np.percentile(verified_ms, 95)) if verified_ms else None,
     }
+
+
+def verification_row(name: str, verify: str, cue: str, res: dict) -> dict:
+    """One row of the verification table."""
+    return {"set": name, "verify": verify, "size_cue": cue, **res}
 
 
 def main() -> None:
@@ -96,6 +108,7 @@ def main() -> None:
     ap.add_argument("--views", type=int, nargs="+", default=[320, 80], help="view-sphere sizes to measure")
     ap.add_argument("--chi", type=float, nargs="+", default=[0.05, 0.5], help="reduction thresholds to measure")
     ap.add_argument("--skip-size-set", action="store_true")
+    ap.add_argument("--skip-hard-set", action="store_true", help="skip config/hard_set.yaml in the verification table")
     ap.add_argument("--skip-baselines", action="store_true")
     ap.add_argument("--only-baselines", action="store_true")
     args = ap.parse_args()
@@ -137,12 +150,35 @@ def main() -> None:
     everything["no_refine"] = no_refine
 
     # When the camera-object distance is known (an arm aimed at a known workspace point), the
-    # size cue also separates look-alikes of different sizes.
-    sized = evaluate(get_database(config, 320, 0.05)[0], images, symmetric, RecognizerParams(), use_distance=True)
-    print(f"320 views chi 0.05 with the size cue (--distance): top1 {sized['top1']:.4f} "
-          f"misses {sized['misses']} recall {sized['recall']:.4f} set_median {sized['set_median']:g} "
-          f"total_ms_med {sized['total_ms_med']:.3f}")
-    everything["size_cue_default_objects"] = sized
+    # size cue also separates look-alikes of different sizes. Verification fits the meshes of
+    # an ambiguous set's leading objects to the silhouette (what `recognize` does by default).
+    db320 = get_database(config, 320, 0.05)[0]
+    verify_rows = [verification_row("objects", "no", "no", everything.get("320_0.05_True")
+                                    or evaluate(db320, images, symmetric, RecognizerParams()))]
+    for cue in (False, True):
+        if cue:
+            res = evaluate(db320, images, symmetric, RecognizerParams(), use_distance=True)
+            everything["size_cue_default_objects"] = res
+            verify_rows.append(verification_row("objects", "no", "yes", res))
+        res = evaluate(db320, images, symmetric, RecognizerParams(), use_distance=cue, models=models)
+        everything[f"verified_default_objects_cue_{cue}"] = res
+        verify_rows.append(verification_row("objects", "yes", "yes" if cue else "no", res))
+    if not args.skip_hard_set:
+        hard_config = ROOT / "config" / "hard_set.yaml"
+        hard_models, _ = load_objects_config(hard_config)
+        hard_images = render_test_set(hard_models, args.per_object, args.seed + 2)
+        hard_db, _ = get_database(hard_config, 320, 0.05)
+        for cue in (False, True):
+            for verified in (False, True):
+                res = evaluate(hard_db, hard_images, symmetric_names(hard_config), RecognizerParams(), cue,
+                               hard_models if verified else None)
+                everything[f"hard_set_verify_{verified}_cue_{cue}"] = res
+                verify_rows.append(verification_row("hard_set", "yes" if verified else "no", "yes" if cue else "no",
+                                                    res))
+    print("\n## 320 views chi 0.05: verification of ambiguous views and the size cue (--distance)")
+    print(table(verify_rows, ["set", "verify", "size_cue", "images", "top1", "misses", "recall", "set_median",
+                              "iou_med", "verified_share", "total_ms_med", "total_ms_p95", "verified_ms_med",
+                              "verified_ms_p95"]))
 
     if not args.skip_size_set:
         size_config = ROOT / "config" / "size_set.yaml"

@@ -25,3 +25,15 @@ recognizer:
   refine_objects: 2
   pose_class_deg: 20.0    # poses further apart than this are distinct (ambiguity)
   max_candidates: 30      # a cap on candidate views; fine_ratio defines the set (10 cut off 1 % of true objects)
+  verify:                 # mesh fits of an ambiguous view's leading objects (needs the meshes; --no-verify)
+    enabled: true
+    cost_ratio: 2.5       # verify when the runner-up object's cost is within this factor of the best
+    objects: 5            # leading objects that get a coarse fit
+    starts_per_object: 4  # candidate poses tried as starting points ...
+    fits_per_object: 1    # ... of which the best-overlapping start coarse fits
+    finalists: 2          # objects carried on to the fine steps
+    rotation_step_deg: 8.0
+    translation_step: 0.05  # first step as a fraction of the object's bounding radius
+    coarse_levels: 3
+    fine_levels: 2
+    max_evaluations: 150  # silhouette renders per object and stage

@@ -239,6 +239,21 @@ def load_recognizer_params(path: str | None) -> RecognizerParams:
     return RecognizerParams.from_dict(read_param_block(path, "recognizer")) if path else RecognizerParams()
 
 
+def verification_models(db: Database, params: RecognizerParams) -> list[ObjectModel] | None:
+    """The database's meshes for verifying ambiguous views, or None (with a warning) when they
+    cannot be rebuilt: recognition then ranks by descriptor cost alone."""
+    from .database import models_from_manifest
+
+    if not params.verify.enabled:
+        return None
+    try:
+        return models_from_manifest(db.manifest)
+    except FdError as exc:
+        print(f"fd-active-recog: warning: {exc}; ambiguous views are ranked by descriptors only, "
+              "without verification", file=sys.stderr)
+        return None
+
+
 def cmd_recognize(args: argparse.Namespace) -> int:
     """Recognise images: one JSON line per image."""
     db = load_database(args.db)
@@ -246,7 +261,7 @@ def cmd_recognize(args: argparse.Namespace) -> int:
     params = load_recognizer_params(args.params)
     if args.no_clusters:
         params = RecognizerParams(**{**params.__dict__, "use_clusters": False})
-    recognizer = SingleViewRecognizer(db, params)
+    recognizer = SingleViewRecognizer(db, params, None if args.no_verify else verification_models(db, params))
     failures = 0
     for path in args.images:
         t0 = time.perf_counter()
@@ -478,6 +493,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="camera to object-centre distance in metres: enables the size cue")
     r.add_argument("--params", help="recognizer parameter YAML (see config/recognizer.yaml)")
     r.add_argument("--no-clusters", action="store_true", help="match against the whole database")
+    r.add_argument("--no-verify", action="store_true",
+                   help="rank ambiguous views by descriptor cost only, without fitting the meshes (faster)")
     r.set_defaults(func=cmd_recognize)
 
     s = sub.add_parser("render-scenes", help="render test images of objects in random poses, with ground truth")

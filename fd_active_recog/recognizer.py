@@ -14,6 +14,8 @@ from .descriptors import fourier_descriptors, modulus_features
 from .errors import ConfigError
 from .geometry import rot_z, rotation_between, rotations_from_z
 from .match import discriminate, identify, pose_search
+from .models import ObjectModel
+from .verify import VerifyParams, fit_objects
 from .yamlfile import params_from_mapping
 
 
@@ -37,6 +39,7 @@ class RecognizerParams:
     refine_objects: int = 2  # how many of the best objects get the refinement
     pose_class_deg: float = 20.0  # poses further apart than this count as distinct
     max_candidates: int = 30  # a cap only: fine_ratio defines the set, and 10 cut true objects off it
+    verify: VerifyParams = field(default_factory=VerifyParams)  # mesh fits of an ambiguous set's leaders
 
     def __post_init__(self) -> None:
         if self.identify_ratio < 1 or self.fine_ratio < 1:
@@ -51,8 +54,10 @@ class RecognizerParams:
     @classmethod
     def from_dict(cls, doc: dict | None) -> RecognizerParams:
         """Parameters from a mapping (e.g. the `recognizer` block of a YAML file)."""
-        return params_from_mapping(cls, doc, "recognizer", segmentation=lambda d: params_from_mapping(
-            SegmentationParams, d, "recognizer.segmentation"))
+        return params_from_mapping(
+            cls, doc, "recognizer",
+            segmentation=lambda d: params_from_mapping(SegmentationParams, d, "recognizer.segmentation"),
+            verify=lambda d: params_from_mapping(VerifyParams, d, "recognizer.verify"))
 
 
 @dataclass
@@ -70,6 +75,7 @@ class Candidate:
     delta: float  # start-point shift, samples
     size_ratio: float | None  # measured over expected size when the distance is known
     T_cam_obj: np.ndarray  # 4x4 pose of the object's own frame in the camera optical frame
+    iou: float | None = None  # overlap of the mesh fitted to the scene silhouette, when verified
 
     def to_json(self) -> dict:
         """JSON-ready mapping."""
@@ -84,6 +90,7 @@ class Candidate:
             "delta": self.delta,
             "size_ratio": self.size_ratio,
             "distance": float(np.linalg.norm(self.T_cam_obj[:3, 3])),
+            "iou": self.iou,
             "pose": {"matrix": self.T_cam_obj.tolist()},
         }
 
@@ -99,6 +106,7 @@ class ViewResult:
     contour: ContourResult | None = None
     scene: SceneContour | None = None  # the scene contour in its virtual camera, for later views
     error: str | None = None
+    verified: bool = False  # candidates ranked by the overlap of their meshes' fits (see verify.py)
 
     @property
     def objects(self) -> list[str]:
@@ -113,6 +121,7 @@ class ViewResult:
             "ambiguous": self.ambiguous,
             "flags": self.flags,
             "error": self.error,
+            "verified": self.verified,
             "timings_ms": self.timings_ms,
         }
 
@@ -178,9 +187,15 @@ def chordal_mean(rotations: np.ndarray, weights: np.ndarray) -> np.ndarray:
 class SingleViewRecognizer:
     """Recognises one image against a database; stateless between calls."""
 
-    def __init__(self, db: Database, params: RecognizerParams = RecognizerParams()) -> None:
+    def __init__(
+        self, db: Database, params: RecognizerParams = RecognizerParams(), models: list[ObjectModel] | None = None
+    ) -> None:
+        """`models` (the meshes in database order) turn on the verification of ambiguous sets."""
         self.db = db
         self.params = params
+        if models is not None and [m.name for m in models] != list(db.object_names):
+            raise ConfigError("the models given for verification are not the database's objects in its order")
+        self.models = models
         self.k_index = db.k_index
         self.R_dbcam_obj = np.transpose(db.view_rotations(), (0, 2, 1))  # (V, 3, 3)
         self.distance = db.object_distance(np.arange(len(db.object_names)))
@@ -197,9 +212,41 @@ class SingleViewRecognizer:
             reason = "no object in view" if contour.no_object else "object too small"
             return ViewResult([], contour.flags(), False, timer.done(), contour, error=reason)
         result = self.recognize_contour(contour.polygon, camera, distance, timer)
+        if self._needs_verification(result):
+            self._verify(result, contour.mask, camera, distance)
+            timer.lap("verify")
+            result.timings_ms = timer.done()
         result.flags = contour.flags()
         result.contour = contour
         return result
+
+    def _needs_verification(self, result: ViewResult) -> bool:
+        """True when the meshes are at hand and another object's cost is close to the best one's."""
+        v = self.params.verify
+        if self.models is None or not v.enabled or len(result.objects) < 2:
+            return False
+        best = result.candidates[0]
+        runner_up = next(c for c in result.candidates if c.object_index != best.object_index)
+        return runner_up.cost <= v.cost_ratio * best.cost
+
+    def _verify(self, result: ViewResult, mask: np.ndarray, camera: CameraIntrinsics, distance: float | None) -> None:
+        """Re-rank the candidate set by the fits of its leading objects' meshes, in place.
+
+        Fitted objects come first, best overlap first, each with its candidates in their old
+        order and its leading candidate carrying the fitted pose; the rest follow unchanged.
+        """
+        by_object: dict[int, list[Candidate]] = {}
+        for c in result.candidates:
+            by_object.setdefault(c.object_index, []).append(c)
+        fits = fit_objects([(i, [c.T_cam_obj for c in cs]) for i, cs in by_object.items()], mask, camera,
+                           self.models, distance, self.params.verify)
+        ranked: list[Candidate] = []
+        for fit in fits:
+            group = by_object.pop(fit.object_index)
+            group[0].T_cam_obj, group[0].iou = fit.T_cam_obj, fit.iou
+            ranked += group
+        result.candidates = ranked + [c for cs in by_object.values() for c in cs]
+        result.verified = True
 
     def recognize_contour(
         self,

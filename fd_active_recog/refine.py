@@ -44,16 +44,31 @@ def mean_iou(vertices: np.ndarray, faces: np.ndarray, T_world_centred: np.ndarra
     return total / max(len(views), 1)
 
 
+def keep_distance(T_world_centred: np.ndarray, T_world_cam: np.ndarray, distance: float) -> np.ndarray:
+    """The pose moved along its viewing ray so that the object centre is `distance` from the camera."""
+    cam = T_world_cam[:3, 3]
+    ray = T_world_centred[:3, 3] - cam
+    return make_transform(T_world_centred[:3, :3], cam + ray * (distance / max(float(np.linalg.norm(ray)), 1e-12)))
+
+
 def refine_pose(
     vertices: np.ndarray,
     faces: np.ndarray,
     T_world_centred: np.ndarray,
     views: list[ObservedView],
     params: RefineParams = RefineParams(),
+    distance: float | None = None,
 ) -> tuple[np.ndarray, float, float]:
     """(refined pose, IoU before, IoU after): coordinate pattern search over rotation about the
-    object centre and translation, halving the steps when no move improves."""
-    best_T = T_world_centred.copy()
+    object centre and translation, halving the steps when no move improves.
+
+    A known `distance` from the first view's camera to the object centre (the size cue) is held:
+    every trial pose is moved back onto that sphere, so the search cannot trade size for depth.
+    """
+    def place(T: np.ndarray) -> np.ndarray:
+        return T if distance is None else keep_distance(T, views[0].T_world_cam, distance)
+
+    best_T = place(T_world_centred.copy())
     best = before = mean_iou(vertices, faces, best_T, views)
     rot, trans = np.radians(params.rotation_step_deg), params.translation_step
     evaluations = 1
@@ -66,7 +81,7 @@ def refine_pose(
                     delta = np.zeros(6)
                     delta[axis] = sign * (rot if axis < 3 else trans)
                     R = Rotation.from_rotvec(delta[:3]).as_matrix() @ best_T[:3, :3]
-                    T = make_transform(R, best_T[:3, 3] + delta[3:])
+                    T = place(make_transform(R, best_T[:3, 3] + delta[3:]))
                     score = mean_iou(vertices, faces, T, views)
                     evaluations += 1
                     if score > best + 1e-6:

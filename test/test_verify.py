@@ -1,0 +1,151 @@
+"""Silhouette verification: mesh fits re-rank ambiguous views, hold a known distance, and stay
+out of the way when they are not needed or not possible."""
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from fd_active_recog.camera import CameraIntrinsics
+from fd_active_recog.cli import main
+from fd_active_recog.database import BuildSettings, build_database
+from fd_active_recog.errors import ConfigError
+from fd_active_recog.geometry import make_transform
+from fd_active_recog.models import build_model, make_primitive
+from fd_active_recog.recognizer import RecognizerParams, SingleViewRecognizer
+from fd_active_recog.refine import ObservedView, RefineParams, keep_distance, refine_pose
+from fd_active_recog.render import render_model_silhouette
+from fd_active_recog.scenes import SceneRenderer, random_pose
+from fd_active_recog.verify import VerifyParams, undistorted_mask
+from fd_active_recog.viewsphere import view_sphere_for_count
+
+
+@pytest.fixture(scope="module")
+def look_alikes():
+    """A cube and a box 20 % longer: at 80 views their nearest stored silhouettes often swap."""
+    objects = [build_model("cube", make_primitive("box", extents=[0.1, 0.1, 0.1]), "p"),
+               build_model("box", make_primitive("box", extents=[0.1, 0.1, 0.12]), "p")]
+    db = build_database(objects, view_sphere_for_count(80), BuildSettings(chi=0.5, clusters=5), progress=False)
+    return objects, db
+
+
+def test_verification_corrects_look_alikes_that_descriptors_confuse(look_alikes, camera):
+    objects, db = look_alikes
+    plain, verified = SingleViewRecognizer(db), SingleViewRecognizer(db, models=objects)
+    rng = np.random.default_rng(0)
+    renderer = SceneRenderer(camera)
+    right_plain = right_verified = 0
+    for _ in range(12):
+        for m in objects:
+            scene = renderer.render(m, random_pose(rng, camera), rng)
+            a, b = plain.recognize(scene.image, camera), verified.recognize(scene.image, camera)
+            right_plain += a.objects[0] == m.name
+            right_verified += b.objects[0] == m.name
+            assert not a.verified and all(c.iou is None for c in a.candidates)
+            if b.verified:
+                assert "verify" in b.timings_ms
+                # The leading candidate carries the fitted pose, and overlaps the silhouette well.
+                best = b.candidates[0]
+                mask = render_model_silhouette(objects[best.object_index].vertices + objects[best.object_index].centre,
+                                               objects[best.object_index].faces, best.T_cam_obj, camera) > 0
+                truth = scene.mask > 0
+                assert (mask & truth).sum() / (mask | truth).sum() == pytest.approx(best.iou, abs=0.03)
+                assert sorted(b.objects) == sorted(a.objects)  # re-ranked, not pruned
+    assert right_verified >= right_plain + 4 and right_verified >= 18
+
+
+def test_verification_is_skipped_when_the_runner_up_is_far_behind(look_alikes, camera):
+    objects, db = look_alikes
+    rng = np.random.default_rng(3)
+    renderer, plain = SceneRenderer(camera), SingleViewRecognizer(db)
+    scene = next(s for s in (renderer.render(objects[0], random_pose(rng, camera), rng) for _ in range(50))
+                 if len(plain.recognize(s.image, camera).objects) > 1)
+    never = SingleViewRecognizer(db, RecognizerParams(verify=VerifyParams(cost_ratio=1.0)), objects)
+    always = SingleViewRecognizer(db, RecognizerParams(verify=VerifyParams(cost_ratio=1e9)), objects)
+    off = SingleViewRecognizer(db, RecognizerParams(verify=VerifyParams(enabled=False)), objects)
+    r = always.recognize(scene.image, camera)
+    assert len(r.objects) > 1 and r.verified
+    assert not off.recognize(scene.image, camera).verified
+    assert not never.recognize(scene.image, camera).verified  # a runner-up costing no more than the best: none
+
+
+def test_models_must_match_the_database(look_alikes):
+    objects, db = look_alikes
+    with pytest.raises(ConfigError, match="database's objects"):
+        SingleViewRecognizer(db, models=objects[::-1])
+
+
+def test_verify_parameters_are_checked():
+    params = RecognizerParams.from_dict({"verify": {"objects": 3, "cost_ratio": 2.0}})
+    assert params.verify.objects == 3 and params.verify.cost_ratio == 2.0
+    with pytest.raises(ConfigError, match="cost_ratio"):
+        RecognizerParams.from_dict({"verify": {"cost_ratio": 0.5}})
+    with pytest.raises(ConfigError, match="verify"):
+        RecognizerParams.from_dict({"verify": {"tries": 3}})
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.floats(-0.2, 0.2), st.floats(-0.2, 0.2), st.floats(0.1, 2.0), st.floats(0.2, 1.5))
+def test_keep_distance_moves_along_the_viewing_ray(x, y, z, distance):
+    T_world_cam = make_transform(Rotation.from_euler("xyz", [0.3, -0.2, 0.1]).as_matrix(), [0.1, 0.2, -0.3])
+    T = make_transform(np.eye(3), T_world_cam[:3, 3] + [x, y, z])
+    moved = keep_distance(T, T_world_cam, distance)
+    ray, new_ray = T[:3, 3] - T_world_cam[:3, 3], moved[:3, 3] - T_world_cam[:3, 3]
+    assert np.linalg.norm(new_ray) == pytest.approx(distance)
+    assert np.allclose(np.cross(ray, new_ray), 0, atol=1e-9) and ray @ new_ray > 0
+
+
+def test_refinement_holds_a_known_distance(look_alikes, camera):
+    # The box seen at 0.5 m; a fit that may not change the distance cannot reach full overlap
+    # with a start placed at 0.6 m along the same ray, but keeps exactly 0.6 m.
+    box = look_alikes[0][1]
+    T_true = make_transform(Rotation.from_euler("xyz", [0.4, 0.3, 0.2]).as_matrix(), [0.02, -0.01, 0.5])
+    mask = render_model_silhouette(box.vertices, box.faces, T_true, camera) > 0
+    views = [ObservedView(mask, camera, np.eye(4))]
+    T_fixed, _, iou_fixed = refine_pose(box.vertices, box.faces, T_true, views, RefineParams(), distance=0.6)
+    assert np.linalg.norm(T_fixed[:3, 3]) == pytest.approx(0.6)
+    T_free, _, iou_free = refine_pose(box.vertices, box.faces, T_true, views, RefineParams())
+    assert iou_free > 0.99 > iou_fixed
+
+
+def test_undistorted_mask_follows_the_lens(camera):
+    mask = np.zeros((camera.height, camera.width), np.uint8)
+    mask[40:120, 40:140] = 1  # near a corner, where barrel distortion moves pixels most
+    assert undistorted_mask(mask, camera).sum() == mask.sum()
+    lens = CameraIntrinsics(camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy,
+                            "plumb_bob", (-0.3, 0.1, 0.0, 0.0, 0.0))
+    flat = undistorted_mask(mask, lens)
+    assert flat.dtype == bool and flat.any()
+    assert abs(int(flat.sum()) - int(mask.sum())) > 0.05 * mask.sum()
+
+
+def test_cli_verifies_by_default_and_warns_when_meshes_are_gone(tmp_path, capsys):
+    trimesh.creation.box(extents=[0.1, 0.1, 0.1]).export(tmp_path / "cube.stl")
+    trimesh.creation.box(extents=[0.1, 0.1, 0.12]).export(tmp_path / "box.stl")
+    db = tmp_path / "db.npz"
+    assert main(["build-db", "--views", "80", "--chi", "0.5", "--quiet", "--out", str(db),
+                 str(tmp_path / "cube.stl"), str(tmp_path / "box.stl")]) == 0
+    assert main(["render-scenes", str(tmp_path / "cube.stl"), str(tmp_path / "box.stl"), "--out",
+                 str(tmp_path / "scenes"), "--count", "8", "--seed", "5"]) == 0
+    images = sorted(str(p) for p in (tmp_path / "scenes").glob("*.png"))
+    args = ["recognize", "--db", str(db), "--camera-info", str(tmp_path / "scenes" / "camera_info.yaml"), *images]
+    capsys.readouterr()
+
+    def run(*extra):
+        assert main([*args, *extra]) == 0
+        out = capsys.readouterr()
+        return [json.loads(s) for s in out.out.splitlines()], out.err
+
+    lines, err = run()
+    assert err == "" and any(line["verified"] for line in lines)
+    assert all(line["candidates"][0]["iou"] is not None for line in lines if line["verified"])
+    lines, _ = run("--no-verify")
+    assert not any(line["verified"] for line in lines)
+    (tmp_path / "box.stl").unlink()
+    lines, err = run()
+    assert "warning" in err and "without verification" in err and err.count("\n") == 1
+    assert not any(line["verified"] for line in lines) and len(lines) == len(images)
