@@ -95,6 +95,20 @@ def evaluate(db, images, symmetric, params: RecognizerParams, use_distance: bool
     }
 
 
+def interleaved_timing(db, images, models, use_distance: bool) -> dict:
+    """End-to-end medians with and without verification, each image through both recognizers in
+    turn (which goes first alternates), so that both see the same state of a shared machine."""
+    plain, verified = SingleViewRecognizer(db), SingleViewRecognizer(db, models=models)
+    times: dict[str, list[float]] = {"plain": [], "verify": []}
+    for i, ti in enumerate(images[:10] + images):
+        order = [("plain", plain), ("verify", verified)][:: 1 if i % 2 else -1]
+        for name, rec in order:
+            total = rec.recognize(ti.scene.image, CAMERA, ti.distance if use_distance else None).timings_ms["total"]
+            if i >= 10:  # the first ten are warm-up
+                times[name].append(total)
+    return {f"{k}_ms_med": float(np.median(v)) for k, v in times.items()}
+
+
 def verification_row(name: str, verify: str, cue: str, res: dict) -> dict:
     """One row of the verification table."""
     return {"set": name, "verify": verify, "size_cue": cue, **res}
@@ -179,6 +193,11 @@ def main() -> None:
     print(table(verify_rows, ["set", "verify", "size_cue", "images", "top1", "misses", "recall", "set_median",
                               "iou_med", "verified_share", "total_ms_med", "total_ms_p95", "verified_ms_med",
                               "verified_ms_p95"]))
+    for cue in (False, True):
+        t = interleaved_timing(db320, images, models, cue)
+        everything[f"interleaved_timing_cue_{cue}"] = t
+        print(f"end to end, the same images alternately (size cue {'on' if cue else 'off'}): median "
+              f"{t['plain_ms_med']:.3f} ms without verification, {t['verify_ms_med']:.3f} ms with it")
 
     if not args.skip_size_set:
         size_config = ROOT / "config" / "size_set.yaml"
