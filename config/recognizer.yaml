@@ -37,3 +37,4 @@ recognizer:
     coarse_levels: 3
     fine_levels: 2
     max_evaluations: 150  # silhouette renders per object and stage
+    tie_iou: 0.002        # another object's fit must beat the descriptors' choice by more than this

@@ -39,6 +39,7 @@ class VerifyParams:
     coarse_levels: int = 3
     fine_levels: int = 2
     max_evaluations: int = 150  # silhouette renders per object and stage
+    tie_iou: float = 0.002  # another object's fit must overlap better than the descriptors' choice by more
 
     def __post_init__(self) -> None:
         counts = ("objects", "starts_per_object", "fits_per_object", "finalists", "coarse_levels", "max_evaluations")
@@ -47,6 +48,8 @@ class VerifyParams:
                 raise ConfigError(f"recognizer.verify.{name} must be >= 1, got {getattr(self, name)}")
         if self.fine_levels < 0:
             raise ConfigError(f"recognizer.verify.fine_levels must be >= 0, got {self.fine_levels}")
+        if not 0 <= self.tie_iou < 1:
+            raise ConfigError(f"recognizer.verify.tie_iou must be in [0, 1), got {self.tie_iou}")
         if self.cost_ratio < 1:
             raise ConfigError(f"recognizer.verify.cost_ratio must be >= 1, got {self.cost_ratio}")
         if not (self.rotation_step_deg > 0 and self.translation_step > 0):
@@ -78,7 +81,8 @@ def fit_objects(
     distance: float | None = None,
     params: VerifyParams = VerifyParams(),
 ) -> list[Fit]:
-    """Fits of the leading objects, best overlap first.
+    """Fits of the leading objects, best overlap first; a fit better than the descriptors' leader's
+    by no more than `tie_iou` is a tie, and the leader stays first.
 
     `candidates` lists (object index, its candidate poses T_cam_obj best first) in the order the
     descriptors ranked them. A known `distance` to the object centre is held during the fits.
@@ -104,4 +108,8 @@ def fit_objects(
     finalists = coarse[: params.finalists] if params.fine_levels else []
     fitted = [stage(i, T, params.coarse_levels, params.fine_levels) for _, i, T in finalists]
     ranked = sorted(fitted + coarse[len(finalists):], key=lambda t: -t[0])
+    leader = next(k for k, t in enumerate(ranked) if t[1] == candidates[0][0])
+    if ranked[leader][0] >= ranked[0][0] - params.tie_iou:
+        # A fit only a hair better is a tie (cube and box seen end-on), and ties keep the descriptors' choice.
+        ranked.insert(0, ranked.pop(leader))
     return [Fit(i, iou, T @ make_transform(np.eye(3), -models[i].centre)) for iou, i, T in ranked]

@@ -73,6 +73,21 @@ def test_verification_is_skipped_when_the_runner_up_is_far_behind(look_alikes, c
     assert not never.recognize(scene.image, camera).verified  # a runner-up costing no more than the best: none
 
 
+def test_ties_keep_the_descriptors_choice(look_alikes, camera):
+    objects, db = look_alikes
+    plain = SingleViewRecognizer(db)
+    tied = SingleViewRecognizer(db, RecognizerParams(verify=VerifyParams(tie_iou=0.99)), objects)
+    rng = np.random.default_rng(0)
+    renderer, verified = SceneRenderer(camera), 0
+    for _ in range(6):
+        for m in objects:
+            scene = renderer.render(m, random_pose(rng, camera), rng)
+            a, b = plain.recognize(scene.image, camera), tied.recognize(scene.image, camera)
+            assert b.objects[0] == a.objects[0]
+            verified += b.verified
+    assert verified >= 3
+
+
 def test_models_must_match_the_database(look_alikes):
     objects, db = look_alikes
     with pytest.raises(ConfigError, match="database's objects"):
@@ -82,6 +97,8 @@ def test_models_must_match_the_database(look_alikes):
 def test_verify_parameters_are_checked():
     params = RecognizerParams.from_dict({"verify": {"objects": 3, "cost_ratio": 2.0}})
     assert params.verify.objects == 3 and params.verify.cost_ratio == 2.0
+    with pytest.raises(ConfigError, match="tie_iou"):
+        RecognizerParams.from_dict({"verify": {"tie_iou": 1.5}})
     with pytest.raises(ConfigError, match="cost_ratio"):
         RecognizerParams.from_dict({"verify": {"cost_ratio": 0.5}})
     with pytest.raises(ConfigError, match="verify"):
