@@ -15,7 +15,7 @@ import numpy as np
 from .camera import intrinsics_for_fov, load_camera_info
 from .contour import ContourResult, validate_image
 from .database import BuildSettings, Database, build_database, load_database
-from .errors import ConfigError, FdError, ImageError
+from .errors import ConfigError, DatabaseError, FdError, ImageError
 from .models import ObjectModel, load_mesh_model, load_objects_config
 from .recognizer import RecognizerParams, SingleViewRecognizer, ViewResult
 from .viewsphere import view_sphere_for_count
@@ -247,7 +247,10 @@ def verification_models(db: Database, params: RecognizerParams) -> list[ObjectMo
     if not params.verify.enabled:
         return None
     try:
-        return models_from_manifest(db.manifest)
+        models = models_from_manifest(db.manifest)
+        if [m.name for m in models] != list(db.object_names):
+            raise DatabaseError("the meshes the database records are named differently from its objects")
+        return models
     except FdError as exc:
         print(f"fd-active-recog: warning: {exc}; ambiguous views are ranked by descriptors only, "
               "without verification", file=sys.stderr)

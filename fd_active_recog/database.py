@@ -429,8 +429,9 @@ def models_from_manifest(manifest: dict) -> list[ObjectModel]:
         if not o.get("spec"):
             raise DatabaseError(f"database does not record how to rebuild object {o['name']!r}")
         model = model_from_entry(o["spec"], Path("/"))
-        if model.mesh_hash != o["mesh_hash"]:
-            raise DatabaseError(f"mesh of {o['name']!r} ({o['source']}) changed since the database was built")
+        if model.mesh_hash != o.get("mesh_hash"):
+            raise DatabaseError(f"mesh of {o['name']!r} ({o.get('source', 'unknown source')}) changed since the "
+                                "database was built (or the database does not record its hash)")
         models.append(model)
     return models
 

@@ -5,13 +5,14 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 
 from .camera import CameraIntrinsics
 from .contour import ContourResult, SegmentationParams, extract_contour, resample_closed
 from .database import Database
 from .descriptors import fourier_descriptors, modulus_features
-from .errors import ConfigError
+from .errors import ConfigError, ImageError
 from .geometry import rot_z, rotation_between, rotations_from_z
 from .match import discriminate, identify, pose_search
 from .models import ObjectModel
@@ -57,7 +58,9 @@ class RecognizerParams:
         return params_from_mapping(
             cls, doc, "recognizer",
             segmentation=lambda d: params_from_mapping(SegmentationParams, d, "recognizer.segmentation"),
-            verify=lambda d: params_from_mapping(VerifyParams, d, "recognizer.verify"))
+            # `verify: false` is the short form of `verify: {enabled: false}`.
+            verify=lambda d: VerifyParams(enabled=d) if isinstance(d, bool)
+            else params_from_mapping(VerifyParams, d, "recognizer.verify"))
 
 
 @dataclass
@@ -206,6 +209,9 @@ class SingleViewRecognizer:
     ) -> ViewResult:
         """Candidates for one camera image; `distance` (camera to object centre, m) enables the size cue."""
         timer = Timer()
+        if np.shape(image)[:2] != (camera.height, camera.width):
+            raise ImageError(f"image is {np.shape(image)[1]}x{np.shape(image)[0]} but the camera's intrinsics are for "
+                             f"{camera.width}x{camera.height}")
         contour = extract_contour(image, self.db.n_samples, self.params.segmentation)
         timer.lap("contour")
         if not contour.usable:
@@ -213,7 +219,9 @@ class SingleViewRecognizer:
             return ViewResult([], contour.flags(), False, timer.done(), contour, error=reason)
         result = self.recognize_contour(contour.polygon, camera, distance, timer)
         if self._needs_verification(result):
-            self._verify(result, contour.mask, camera, distance)
+            region = np.zeros_like(contour.mask)
+            cv2.fillPoly(region, [np.round(contour.polygon).astype(np.int32)], 1)
+            self._verify(result, contour.mask & region, camera, distance)
             timer.lap("verify")
             result.timings_ms = timer.done()
         result.flags = contour.flags()
@@ -232,8 +240,10 @@ class SingleViewRecognizer:
     def _verify(self, result: ViewResult, mask: np.ndarray, camera: CameraIntrinsics, distance: float | None) -> None:
         """Re-rank the candidate set by the fits of its leading objects' meshes, in place.
 
-        Fitted objects come first, best overlap first, each with its candidates in their old
-        order and its leading candidate carrying the fitted pose; the rest follow unchanged.
+        Fitted objects come first, best overlap first, each led by the candidate whose pose
+        started the fit (now carrying the fitted pose), its other candidates in their old order;
+        the rest follow unchanged. Only the recognised contour's region is fitted: other blobs
+        of the segmentation would count against every fit.
         """
         by_object: dict[int, list[Candidate]] = {}
         for c in result.candidates:
@@ -243,8 +253,10 @@ class SingleViewRecognizer:
         ranked: list[Candidate] = []
         for fit in fits:
             group = by_object.pop(fit.object_index)
-            group[0].T_cam_obj, group[0].iou = fit.T_cam_obj, fit.iou
-            ranked += group
+            # The candidate whose pose started the fit leads its object and carries the fitted pose.
+            seed = group.pop(fit.start)
+            seed.T_cam_obj, seed.iou = fit.T_cam_obj, fit.iou
+            ranked += [seed, *group]
         result.candidates = ranked + [c for cs in by_object.values() for c in cs]
         result.verified = True
 

@@ -19,7 +19,7 @@ from .camera import CameraIntrinsics
 from .errors import ConfigError
 from .geometry import make_transform
 from .models import ObjectModel
-from .refine import ObservedView, RefineParams, mean_iou, refine_pose
+from .refine import ObservedView, RefineParams, keep_distance, mean_iou, refine_pose
 
 
 @dataclass(frozen=True)
@@ -61,6 +61,7 @@ class Fit:
     """One object's silhouette fit: overlap with the scene and the fitted pose."""
 
     object_index: int
+    start: int  # which of the object's candidate poses the fit started from
     iou: float
     T_cam_obj: np.ndarray  # the object's own frame in the camera optical frame
 
@@ -89,27 +90,33 @@ def fit_objects(
     """
     views = [ObservedView(undistorted_mask(mask, camera), camera, np.eye(4))]
 
-    def stage(index: int, T_centred: np.ndarray, first_level: int, levels: int) -> tuple[float, int, np.ndarray]:
-        m, shrink = models[index], 0.5**first_level
+    def place(T_centred: np.ndarray) -> np.ndarray:
+        return T_centred if distance is None else keep_distance(T_centred, np.eye(4), distance)
+
+    def stage(fit: Fit, first_level: int, levels: int) -> Fit:
+        m, shrink = models[fit.object_index], 0.5**first_level
         steps = RefineParams(params.rotation_step_deg * shrink, params.translation_step * m.radius * shrink, levels,
                              params.max_evaluations)
-        T, _, iou = refine_pose(m.vertices, m.faces, T_centred, views, steps, distance)
-        return iou, index, T
+        T, _, iou = refine_pose(m.vertices, m.faces, fit.T_cam_obj, views, steps, distance)
+        return Fit(fit.object_index, fit.start, iou, T)
 
-    coarse = []  # (IoU, object index, T_cam_centred)
+    coarse: list[Fit] = []  # T_cam_obj holds the centred frame until the end
     for index, poses in candidates[: params.objects]:
         m = models[index]
-        starts = [T @ make_transform(np.eye(3), m.centre) for T in poses[: params.starts_per_object]]
+        # Starts are judged where the fit will hold them: at the known distance, if there is one.
+        starts = [place(T @ make_transform(np.eye(3), m.centre)) for T in poses[: params.starts_per_object]]
         overlap = [mean_iou(m.vertices, m.faces, T, views) for T in starts]
-        tries = [stage(index, starts[k], 0, params.coarse_levels)
+        tries = [stage(Fit(index, int(k), overlap[k], starts[k]), 0, params.coarse_levels)
                  for k in np.argsort(overlap)[::-1][: params.fits_per_object]]
-        coarse.append(max(tries, key=lambda t: t[0]))
-    coarse.sort(key=lambda t: -t[0])
+        coarse.append(max(tries, key=lambda f: f.iou))
+    coarse.sort(key=lambda f: -f.iou)
     finalists = coarse[: params.finalists] if params.fine_levels else []
-    fitted = [stage(i, T, params.coarse_levels, params.fine_levels) for _, i, T in finalists]
-    ranked = sorted(fitted + coarse[len(finalists):], key=lambda t: -t[0])
-    leader = next(k for k, t in enumerate(ranked) if t[1] == candidates[0][0])
-    if ranked[leader][0] >= ranked[0][0] - params.tie_iou:
+    fitted = [stage(f, params.coarse_levels, params.fine_levels) for f in finalists]
+    ranked = sorted(fitted + coarse[len(finalists):], key=lambda f: -f.iou)
+    leader = next(k for k, f in enumerate(ranked) if f.object_index == candidates[0][0])
+    if ranked[leader].iou >= ranked[0].iou - params.tie_iou:
         # A fit only a hair better is a tie (cube and box seen end-on), and ties keep the descriptors' choice.
         ranked.insert(0, ranked.pop(leader))
-    return [Fit(i, iou, T @ make_transform(np.eye(3), -models[i].centre)) for iou, i, T in ranked]
+    for f in ranked:
+        f.T_cam_obj = f.T_cam_obj @ make_transform(np.eye(3), -models[f.object_index].centre)
+    return ranked

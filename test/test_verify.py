@@ -13,14 +13,14 @@ from scipy.spatial.transform import Rotation
 from fd_active_recog.camera import CameraIntrinsics
 from fd_active_recog.cli import main
 from fd_active_recog.database import BuildSettings, build_database
-from fd_active_recog.errors import ConfigError
+from fd_active_recog.errors import ConfigError, ImageError
 from fd_active_recog.geometry import make_transform
 from fd_active_recog.models import build_model, make_primitive
 from fd_active_recog.recognizer import RecognizerParams, SingleViewRecognizer
 from fd_active_recog.refine import ObservedView, RefineParams, keep_distance, refine_pose
 from fd_active_recog.render import render_model_silhouette
 from fd_active_recog.scenes import SceneRenderer, random_pose
-from fd_active_recog.verify import VerifyParams, undistorted_mask
+from fd_active_recog.verify import VerifyParams, fit_objects, undistorted_mask
 from fd_active_recog.viewsphere import view_sphere_for_count
 
 
@@ -88,6 +88,59 @@ def test_ties_keep_the_descriptors_choice(look_alikes, camera):
     assert verified >= 3
 
 
+def test_fitted_poses_are_in_the_mesh_frame(small_db, models, camera):
+    # The duck's mesh origin is 6.7 cm from its centre, and it has no symmetry to hide a frame error.
+    duck = models[1]
+    assert np.linalg.norm(duck.centre) > 0.05
+    rec = SingleViewRecognizer(small_db)
+    rng = np.random.default_rng(2)
+    renderer = SceneRenderer(camera)
+    for _ in range(3):
+        scene = renderer.render(duck, random_pose(rng, camera), rng)
+        r = rec.recognize(scene.image, camera)
+        poses = [c.T_cam_obj for c in r.candidates if c.object == duck.name]
+        [fit] = fit_objects([(1, poses)], r.contour.mask, camera, models)
+        assert fit.iou > 0.95
+        # The origin of the mesh's own frame lands where the truth puts it, to a few mm.
+        assert np.linalg.norm(fit.T_cam_obj[:3, 3] - scene.T_cam_obj[:3, 3]) < 0.015
+
+
+def test_the_fit_starts_from_the_best_overlapping_candidate_and_says_so(look_alikes, camera):
+    objects, _ = look_alikes
+    box = objects[1]
+    T_true = make_transform(Rotation.from_euler("xyz", [0.4, 0.3, 0.2]).as_matrix(), [0.02, -0.01, 0.5])
+    mask = render_model_silhouette(box.vertices, box.faces, T_true, camera) > 0
+    T_own = T_true @ make_transform(np.eye(3), -box.centre)
+    far_off = T_own @ make_transform(Rotation.from_euler("x", 90, degrees=True).as_matrix(), [0, 0, 0])
+    fits = fit_objects([(1, [far_off, T_own]), (0, [T_own])], mask, camera, objects)
+    fit = next(f for f in fits if f.object_index == 1)
+    assert fit.start == 1 and fit.iou > 0.99
+
+
+def test_stray_blobs_do_not_count_against_the_fit(look_alikes, camera):
+    objects, db = look_alikes
+    rec = SingleViewRecognizer(db, RecognizerParams(verify=VerifyParams(cost_ratio=1e9)), objects)
+    rng = np.random.default_rng(4)
+    renderer = SceneRenderer(camera)
+    scene = next(s for s in (renderer.render(objects[1], random_pose(rng, camera), rng) for _ in range(50))
+                 if len(SingleViewRecognizer(db).recognize(s.image, camera).objects) > 1)
+    image = scene.image.copy()
+    ys, xs = np.nonzero(scene.mask)
+    # A 60-pixel blob in the corner farthest from the object, in the object's own colour.
+    corner = (20 if ys.mean() > camera.height / 2 else camera.height - 80,
+              20 if xs.mean() > camera.width / 2 else camera.width - 80)
+    image[corner[0]:corner[0] + 60, corner[1]:corner[1] + 60] = np.median(image[ys, xs], axis=0)
+    r = rec.recognize(image, camera)
+    assert r.contour.mask[corner[0] + 30, corner[1] + 30]  # the blob is segmented ...
+    assert r.verified and r.candidates[0].iou > 0.95  # ... but not fitted
+
+
+def test_an_image_of_another_size_than_the_camera_is_refused(look_alikes, camera):
+    _, db = look_alikes
+    with pytest.raises(ImageError, match="320x240"):
+        SingleViewRecognizer(db).recognize(np.zeros((240, 320, 3), np.uint8), camera)
+
+
 def test_models_must_match_the_database(look_alikes):
     objects, db = look_alikes
     with pytest.raises(ConfigError, match="database's objects"):
@@ -97,6 +150,7 @@ def test_models_must_match_the_database(look_alikes):
 def test_verify_parameters_are_checked():
     params = RecognizerParams.from_dict({"verify": {"objects": 3, "cost_ratio": 2.0}})
     assert params.verify.objects == 3 and params.verify.cost_ratio == 2.0
+    assert RecognizerParams.from_dict({"verify": False}).verify == VerifyParams(enabled=False)
     with pytest.raises(ConfigError, match="tie_iou"):
         RecognizerParams.from_dict({"verify": {"tie_iou": 1.5}})
     with pytest.raises(ConfigError, match="cost_ratio"):
