@@ -271,7 +271,7 @@ def _object_views(model: ObjectModel, sphere: ViewSphere, settings: BuildSetting
     Z, valid = [], []
     for R in R_obj_cam:
         T_cam_obj = make_transform(R.T, [0.0, 0.0, d])
-        mask = render_model_silhouette(model.vertices, model.faces, T_cam_obj, cam)
+        mask = render_model_silhouette(model.vertices, model.faces, T_cam_obj, cam, model.closed)
         contour = contour_from_mask(mask, n, min_area_px=16)
         if not contour.usable:
             valid.append(False)

@@ -277,7 +277,7 @@ class Engine:
         if self.params.final_refine and self.models is not None and self.seen:
             m = self.models[best.object_index]
             T_world_centred, before, after = refine_pose(m.vertices, m.faces, T_world_centred, self.seen,
-                                                         self.params.refine)
+                                                         self.params.refine, closed=m.closed)
             refined = {"iou_before": round(before, 4), "iou_after": round(after, 4)}
         classes = self.tracker.classes(self.sphere.directions)
         plausible = [c for c in classes if c[0].cost - classes[0][0].cost < self.params.confidence_margin]

@@ -38,6 +38,7 @@ class ObjectModel:
     source: str
     mesh_hash: str
     spec: dict = field(default_factory=dict)  # config entry that rebuilds this model
+    closed: bool = False  # watertight with outward faces: its silhouette is that of its front faces
 
     @property
     def radius(self) -> float:
@@ -177,7 +178,9 @@ def build_model(
     if scaled.area <= 0:
         raise MeshError(f"{name}: mesh has zero surface area")
     centre = _centre_of_mass(scaled)
-    return ObjectModel(name, vertices - centre, faces, centre, source, mesh_hash(vertices, faces), dict(spec or {}))
+    closed = bool(scaled.is_watertight and scaled.is_winding_consistent and scaled.volume > 0)
+    return ObjectModel(name, vertices - centre, faces, centre, source, mesh_hash(vertices, faces), dict(spec or {}),
+                       closed)
 
 
 def load_mesh_model(path: str | Path, scale: float | None = None, up_axis: str = "z") -> ObjectModel:

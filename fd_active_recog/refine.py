@@ -33,12 +33,16 @@ class ObservedView:
     T_world_cam: np.ndarray
 
 
-def mean_iou(vertices: np.ndarray, faces: np.ndarray, T_world_centred: np.ndarray, views: list[ObservedView]) -> float:
-    """Mean IoU of the model's silhouette at a pose with the observed silhouettes."""
+def mean_iou(
+    vertices: np.ndarray, faces: np.ndarray, T_world_centred: np.ndarray, views: list[ObservedView],
+    closed: bool = False,
+) -> float:
+    """Mean IoU of the model's silhouette at a pose with the observed silhouettes (`closed`: see
+    `render.rasterize_silhouette`)."""
     total = 0.0
     for v in views:
         T_cam = invert_transform(v.T_world_cam) @ T_world_centred
-        est = render_model_silhouette(vertices, faces, T_cam, v.camera)
+        est = render_model_silhouette(vertices, faces, T_cam, v.camera, closed)
         union = np.count_nonzero(est | v.mask)
         total += np.count_nonzero(est & v.mask) / max(union, 1)
     return total / max(len(views), 1)
@@ -58,6 +62,7 @@ def refine_pose(
     views: list[ObservedView],
     params: RefineParams = RefineParams(),
     distance: float | None = None,
+    closed: bool = False,
 ) -> tuple[np.ndarray, float, float]:
     """(refined pose, IoU before, IoU after): coordinate pattern search over rotation about the
     object centre and translation, halving the steps when no move improves.
@@ -69,7 +74,7 @@ def refine_pose(
         return T if distance is None else keep_distance(T, views[0].T_world_cam, distance)
 
     best_T = place(T_world_centred.copy())
-    best = before = mean_iou(vertices, faces, best_T, views)
+    best = before = mean_iou(vertices, faces, best_T, views, closed)
     rot, trans = np.radians(params.rotation_step_deg), params.translation_step
     evaluations = 1
     for _ in range(params.levels):
@@ -82,7 +87,7 @@ def refine_pose(
                     delta[axis] = sign * (rot if axis < 3 else trans)
                     R = Rotation.from_rotvec(delta[:3]).as_matrix() @ best_T[:3, :3]
                     T = place(make_transform(R, best_T[:3, 3] + delta[3:]))
-                    score = mean_iou(vertices, faces, T, views)
+                    score = mean_iou(vertices, faces, T, views, closed)
                     evaluations += 1
                     if score > best + 1e-6:
                         best, best_T, improved = score, T, True

@@ -20,12 +20,21 @@ NEAR_PLANE = 1e-4
 
 
 def rasterize_silhouette(
-    vertices_cam: np.ndarray, faces: np.ndarray, camera: CameraIntrinsics
+    vertices_cam: np.ndarray, faces: np.ndarray, camera: CameraIntrinsics, closed: bool = False
 ) -> np.ndarray:
-    """Binary silhouette (H, W) uint8 of a mesh whose vertices are given in the optical frame."""
+    """Binary silhouette (H, W) uint8 of a mesh whose vertices are given in the optical frame.
+
+    For a `closed` mesh (watertight, faces wound outward) only the faces turned to the camera
+    are drawn: every ray that meets such a mesh enters through one, so the silhouette is the
+    same at about half the cost.
+    """
     H, W = camera.height, camera.width
     tri_cam = vertices_cam[faces]  # (F, 3, 3)
-    tri_cam = tri_cam[(tri_cam[:, :, 2] > NEAR_PLANE).all(axis=1)]
+    keep = (tri_cam[:, :, 2] > NEAR_PLANE).all(axis=1)
+    if closed:
+        normal = np.cross(tri_cam[:, 1] - tri_cam[:, 0], tri_cam[:, 2] - tri_cam[:, 0])
+        keep &= np.einsum("ij,ij->i", normal, tri_cam[:, 0]) < 0
+    tri_cam = tri_cam[keep]
     if len(tri_cam) == 0:
         return np.zeros((H, W), np.uint8)
     z = tri_cam[:, :, 2]
@@ -75,10 +84,10 @@ def rasterize_silhouette(
 
 
 def render_model_silhouette(
-    vertices: np.ndarray, faces: np.ndarray, T_cam_obj: np.ndarray, camera: CameraIntrinsics
+    vertices: np.ndarray, faces: np.ndarray, T_cam_obj: np.ndarray, camera: CameraIntrinsics, closed: bool = False
 ) -> np.ndarray:
     """Silhouette of a mesh (vertices in its own frame) placed at T_cam_obj."""
-    return rasterize_silhouette(transform_points(T_cam_obj, vertices), faces, camera)
+    return rasterize_silhouette(transform_points(T_cam_obj, vertices), faces, camera, closed)
 
 
 def ensure_gl_platform() -> None:

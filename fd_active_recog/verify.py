@@ -97,7 +97,7 @@ def fit_objects(
         m, shrink = models[fit.object_index], 0.5**first_level
         steps = RefineParams(params.rotation_step_deg * shrink, params.translation_step * m.radius * shrink, levels,
                              params.max_evaluations)
-        T, _, iou = refine_pose(m.vertices, m.faces, fit.T_cam_obj, views, steps, distance)
+        T, _, iou = refine_pose(m.vertices, m.faces, fit.T_cam_obj, views, steps, distance, m.closed)
         return Fit(fit.object_index, fit.start, iou, T)
 
     coarse: list[Fit] = []  # T_cam_obj holds the centred frame until the end
@@ -105,7 +105,7 @@ def fit_objects(
         m = models[index]
         # Starts are judged where the fit will hold them: at the known distance, if there is one.
         starts = [place(T @ make_transform(np.eye(3), m.centre)) for T in poses[: params.starts_per_object]]
-        overlap = [mean_iou(m.vertices, m.faces, T, views) for T in starts]
+        overlap = [mean_iou(m.vertices, m.faces, T, views, m.closed) for T in starts]
         tries = [stage(Fit(index, int(k), overlap[k], starts[k]), 0, params.coarse_levels)
                  for k in np.argsort(overlap)[::-1][: params.fits_per_object]]
         coarse.append(max(tries, key=lambda f: f.iou))

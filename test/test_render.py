@@ -50,3 +50,31 @@ def test_objects_behind_the_camera_are_not_drawn(camera):
     box = build_model("box", make_primitive("cube", size=0.1), "box")
     mask = render_model_silhouette(box.vertices, box.faces, make_transform(np.eye(3), [0, 0, -0.5]), camera)
     assert mask.sum() == 0
+
+
+def test_closed_meshes_are_detected():
+    cube = make_primitive("cube", size=0.1)
+    assert build_model("cube", cube, "p").closed
+    inverted = cube.copy()
+    inverted.invert()  # inward faces: culling by winding would draw the wrong half
+    assert not build_model("inverted", inverted, "p").closed
+    open_box = cube.copy()
+    open_box.update_faces(np.arange(len(open_box.faces)) != 0)  # one triangle missing
+    assert not build_model("open", open_box, "p").closed
+
+
+def test_front_faces_of_a_closed_mesh_give_the_whole_silhouette(models, camera, rng):
+    closed = [m for m in models if m.closed]
+    assert len(closed) >= 3
+    for m in closed:
+        for _ in range(5):
+            T = make_transform(random_rotation(rng), [rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), 0.45])
+            all_faces = render_model_silhouette(m.vertices, m.faces, T, camera)
+            front = render_model_silhouette(m.vertices, m.faces, T, camera, closed=True)
+            assert np.array_equal(all_faces, front)
+    # An open mesh must not be culled: its back faces show through the hole.
+    cup = build_model("cup", make_primitive("cube", size=0.1), "p")
+    T = make_transform(np.eye(3), [0, 0, 0.4])
+    faces = cup.faces[np.abs(cup.vertices[cup.faces].mean(axis=1)[:, 2] + 0.05) > 1e-9]  # no face at z = -0.05
+    culled = render_model_silhouette(cup.vertices, faces, T, camera, closed=True)
+    assert culled.sum() < render_model_silhouette(cup.vertices, faces, T, camera).sum()
