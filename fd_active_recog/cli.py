@@ -15,7 +15,7 @@ import numpy as np
 from .camera import intrinsics_for_fov, load_camera_info
 from .contour import ContourResult, validate_image
 from .database import BuildSettings, Database, build_database, load_database
-from .errors import ConfigError, DatabaseError, FdError, ImageError
+from .errors import ConfigError, FdError, ImageError
 from .models import ObjectModel, load_mesh_model, load_objects_config
 from .recognizer import RecognizerParams, SingleViewRecognizer, ViewResult
 from .viewsphere import view_sphere_for_count
@@ -239,22 +239,27 @@ def load_recognizer_params(path: str | None) -> RecognizerParams:
     return RecognizerParams.from_dict(read_param_block(path, "recognizer")) if path else RecognizerParams()
 
 
-def verification_models(db: Database, params: RecognizerParams) -> list[ObjectModel] | None:
-    """The database's meshes for verifying ambiguous views, or None (with a warning) when they
-    cannot be rebuilt: recognition then ranks by descriptor cost alone."""
-    from .database import models_from_manifest
+def verification_models(db: Database, params: RecognizerParams) -> list[ObjectModel | None] | None:
+    """The database's meshes for verifying ambiguous views, None for each one that cannot be
+    rebuilt (with one warning): views whose leading objects lack a mesh are ranked by
+    descriptor cost alone."""
+    from .database import model_from_manifest_entry
 
     if not params.verify.enabled:
         return None
-    try:
-        models = models_from_manifest(db.manifest)
-        if [m.name for m in models] != list(db.object_names):
-            raise DatabaseError("the meshes the database records are named differently from its objects")
-        return models
-    except FdError as exc:
-        print(f"fd-active-recog: warning: {exc}; ambiguous views are ranked by descriptors only, "
+    models: list[ObjectModel | None] = []
+    problems = []
+    for entry in db.manifest["objects"]:
+        try:
+            models.append(model_from_manifest_entry(entry))
+        except FdError as exc:
+            models.append(None)
+            problems.append(str(exc))
+    if problems:
+        print(f"fd-active-recog: warning: {'; '.join(problems)}; ambiguous views that need "
+              f"{'this object' if len(problems) == 1 else 'these objects'} are ranked by descriptors only, "
               "without verification", file=sys.stderr)
-        return None
+    return models
 
 
 def cmd_recognize(args: argparse.Namespace) -> int:

@@ -420,20 +420,24 @@ def build_database(
     )
 
 
-def models_from_manifest(manifest: dict) -> list[ObjectModel]:
-    """Rebuild the database's object models from their specs, checking the mesh hashes."""
+def model_from_manifest_entry(o: dict) -> ObjectModel:
+    """Rebuild one object model from its manifest entry, checking its name and mesh hash."""
     from .models import model_from_entry
 
-    models = []
-    for o in manifest["objects"]:
-        if not o.get("spec"):
-            raise DatabaseError(f"database does not record how to rebuild object {o['name']!r}")
-        model = model_from_entry(o["spec"], Path("/"))
-        if model.mesh_hash != o.get("mesh_hash"):
-            raise DatabaseError(f"mesh of {o['name']!r} ({o.get('source', 'unknown source')}) changed since the "
-                                "database was built (or the database does not record its hash)")
-        models.append(model)
-    return models
+    if not o.get("spec"):
+        raise DatabaseError(f"database does not record how to rebuild object {o.get('name')!r}")
+    model = model_from_entry(o["spec"], Path("/"))
+    if model.name != o.get("name"):
+        raise DatabaseError(f"object {o.get('name')!r} is rebuilt under another name, {model.name!r}")
+    if model.mesh_hash != o.get("mesh_hash"):
+        raise DatabaseError(f"mesh of {o['name']!r} ({o.get('source', 'unknown source')}) changed since the "
+                            "database was built (or the database does not record its hash)")
+    return model
+
+
+def models_from_manifest(manifest: dict) -> list[ObjectModel]:
+    """Rebuild the database's object models from their specs, checking the mesh hashes."""
+    return [model_from_manifest_entry(o) for o in manifest["objects"]]
 
 
 def sphere_from_manifest(manifest: dict) -> ViewSphere:

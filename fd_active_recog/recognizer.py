@@ -191,12 +191,15 @@ class SingleViewRecognizer:
     """Recognises one image against a database; stateless between calls."""
 
     def __init__(
-        self, db: Database, params: RecognizerParams = RecognizerParams(), models: list[ObjectModel] | None = None
+        self, db: Database, params: RecognizerParams = RecognizerParams(),
+        models: list[ObjectModel | None] | None = None,
     ) -> None:
-        """`models` (the meshes in database order) turn on the verification of ambiguous sets."""
+        """`models` (the meshes in database order, None where one is missing) turn on the
+        verification of ambiguous sets."""
         self.db = db
         self.params = params
-        if models is not None and [m.name for m in models] != list(db.object_names):
+        if models is not None and (len(models) != len(db.object_names) or any(
+                m is not None and m.name != name for m, name in zip(models, db.object_names, strict=False))):
             raise ConfigError("the models given for verification are not the database's objects in its order")
         self.models = models
         self.k_index = db.k_index
@@ -235,7 +238,10 @@ class SingleViewRecognizer:
             return False
         best = result.candidates[0]
         runner_up = next(c for c in result.candidates if c.object_index != best.object_index)
-        return runner_up.cost <= v.cost_ratio * best.cost
+        # Fits are compared with each other, so every object that would be fitted needs its mesh.
+        leading = dict.fromkeys(c.object_index for c in result.candidates)
+        have_meshes = all(self.models[i] is not None for i in list(leading)[: v.objects])
+        return have_meshes and runner_up.cost <= v.cost_ratio * best.cost
 
     def _verify(self, result: ViewResult, mask: np.ndarray, camera: CameraIntrinsics, distance: float | None) -> None:
         """Re-rank the candidate set by the fits of its leading objects' meshes, in place.

@@ -78,7 +78,7 @@ def fit_objects(
     candidates: list[tuple[int, list[np.ndarray]]],
     mask: np.ndarray,
     camera: CameraIntrinsics,
-    models: list[ObjectModel],
+    models: list[ObjectModel | None],
     distance: float | None = None,
     params: VerifyParams = VerifyParams(),
 ) -> list[Fit]:
@@ -86,7 +86,8 @@ def fit_objects(
     by no more than `tie_iou` is a tie, and the leader stays first.
 
     `candidates` lists (object index, its candidate poses T_cam_obj best first) in the order the
-    descriptors ranked them. A known `distance` to the object centre is held during the fits.
+    descriptors ranked them; the leading ones must have meshes in `models`. A known `distance` to
+    the object centre is held during the fits.
     """
     views = [ObservedView(undistorted_mask(mask, camera), camera, np.eye(4))]
 

@@ -141,6 +141,30 @@ def test_an_image_of_another_size_than_the_camera_is_refused(look_alikes, camera
         SingleViewRecognizer(db).recognize(np.zeros((240, 320, 3), np.uint8), camera)
 
 
+def test_a_missing_mesh_only_stops_the_views_that_need_it(look_alikes, camera):
+    objects, _ = look_alikes
+    cone = build_model("cone", make_primitive("cone", radius=0.05, height=0.12), "p")
+    three = [*objects, cone]
+    db = build_database(three, view_sphere_for_count(80), BuildSettings(chi=0.5, clusters=5), progress=False)
+    full = SingleViewRecognizer(db, models=three)
+    partial = SingleViewRecognizer(db, models=[*objects, None])
+    rng = np.random.default_rng(0)
+    renderer, kept, stopped = SceneRenderer(camera), 0, 0
+    for _ in range(8):
+        for m in objects:
+            scene = renderer.render(m, random_pose(rng, camera), rng)
+            a, b = full.recognize(scene.image, camera), partial.recognize(scene.image, camera)
+            if not a.verified:
+                assert not b.verified
+            elif "cone" in a.objects[:5]:
+                assert not b.verified
+                stopped += 1
+            else:
+                assert b.verified and b.objects == a.objects
+                kept += 1
+    assert kept >= 3
+
+
 def test_models_must_match_the_database(look_alikes):
     objects, db = look_alikes
     with pytest.raises(ConfigError, match="database's objects"):
