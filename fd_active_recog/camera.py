@@ -59,6 +59,12 @@ class CameraIntrinsics:
         """True when any distortion coefficient is non-zero."""
         return any(abs(c) > 0 for c in self.distortion)
 
+    def size_mismatch(self, image_shape: tuple[int, ...]) -> str | None:
+        """Why an image of this shape was not taken with these intrinsics, or None when it may have been."""
+        if tuple(image_shape[:2]) == (self.height, self.width):
+            return None
+        return f"image is {image_shape[1]}x{image_shape[0]} but camera_info says {self.width}x{self.height}"
+
     def normalize(self, points_px: np.ndarray) -> np.ndarray:
         """Undistorted normalised image coordinates (x/z, y/z) of (n, 2) pixel points."""
         pts = np.asarray(points_px, dtype=np.float64)

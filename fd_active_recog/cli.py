@@ -275,12 +275,10 @@ def cmd_recognize(args: argparse.Namespace) -> int:
         t0 = time.perf_counter()
         try:
             image = read_image(path)
-            if image.shape[:2] != (camera.height, camera.width):
-                raise ImageError(
-                    f"{path}: image is {image.shape[1]}x{image.shape[0]} but camera_info says "
-                    f"{camera.width}x{camera.height}"
-                )
-            out = recognizer.recognize(image, camera, args.distance).to_json()
+            try:
+                out = recognizer.recognize(image, camera, args.distance).to_json()
+            except ImageError as exc:
+                raise ImageError(f"{path}: {exc}") from None
         except ImageError as exc:
             failures += 1
             # The same keys as every other line, so that a reader needs no special case.

@@ -87,13 +87,13 @@ def load_trimesh(path: Path) -> trimesh.Trimesh:
     return mesh
 
 
-def _positive_length(value, what: str) -> float:
+def _positive_length(value, what: str, kind: str = "length in metres") -> float:
     try:
         length = float(value)
     except (TypeError, ValueError):
-        raise ConfigError(f"{what} must be a length in metres, got {value!r}") from None
+        raise ConfigError(f"{what} must be a {kind}, got {value!r}") from None
     if not (np.isfinite(length) and length > 0):
-        raise ConfigError(f"{what} must be a positive length in metres, got {value!r}")
+        raise ConfigError(f"{what} must be a positive {kind}, got {value!r}")
     return length
 
 
@@ -166,13 +166,7 @@ def build_model(
             raise MeshError(f"{name}: mesh has zero extent")
         scale = size / extent
     if scale is not None:
-        try:
-            scale = float(scale)
-        except (TypeError, ValueError):
-            raise ConfigError(f"{name}: scale must be a number, got {scale!r}") from None
-        if not (np.isfinite(scale) and scale > 0):
-            raise ConfigError(f"{name}: scale must be positive, got {scale}")
-        vertices = vertices * scale
+        vertices = vertices * _positive_length(scale, f"{name}: scale", "number")
     faces = np.asarray(mesh.faces, dtype=np.int64)
     scaled = trimesh.Trimesh(vertices, faces, process=False)
     if scaled.area <= 0:

@@ -212,9 +212,9 @@ class SingleViewRecognizer:
     ) -> ViewResult:
         """Candidates for one camera image; `distance` (camera to object centre, m) enables the size cue."""
         timer = Timer()
-        if np.shape(image)[:2] != (camera.height, camera.width):
-            raise ImageError(f"image is {np.shape(image)[1]}x{np.shape(image)[0]} but the camera's intrinsics are for "
-                             f"{camera.width}x{camera.height}")
+        mismatch = camera.size_mismatch(np.shape(image))
+        if mismatch:
+            raise ImageError(mismatch)
         contour = extract_contour(image, self.db.n_samples, self.params.segmentation)
         timer.lap("contour")
         if not contour.usable:

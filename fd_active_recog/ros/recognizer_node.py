@@ -239,9 +239,9 @@ class RecognizerNode(Node):
                 raise EpisodeError("no camera_info received on camera/camera_info")
             camera = camera_info_to_intrinsics(info)
             image = compressed_to_array(img_msg) if isinstance(img_msg, CompressedImage) else image_to_array(img_msg)
-            if image.shape[:2] != (camera.height, camera.width):
-                raise EpisodeError(f"image is {image.shape[1]}x{image.shape[0]} but camera_info says "
-                                   f"{camera.width}x{camera.height}")
+            mismatch = camera.size_mismatch(image.shape)
+            if mismatch:
+                raise EpisodeError(mismatch)
             step = engine.observe(image, camera, T)
             view = {"stamp_ns": stamp, "camera_pose": {"matrix": T.tolist()}}
             views.append(view)
