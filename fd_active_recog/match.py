@@ -13,10 +13,11 @@ def discriminate(
 ) -> np.ndarray:
     """Clusters kept for a scene point `z` in the 3-modulus space (A.2 step 4).
 
-    Criterion 1: D(p_k, z) < R_k. Criterion 2: |D(p_k, z) - D_min| < epsilon.
+    Criterion 1: D(p_k, z) < R_k. Criterion 2: |D(p_k, z) - D_min| <= epsilon, so that the
+    nearest cluster is always kept (with epsilon 0 too).
     """
     D = np.linalg.norm(prototypes - z, axis=1)
-    return np.nonzero((D < radii) | (np.abs(D - D.min()) < epsilon))[0]
+    return np.nonzero((D < radii) | (D - D.min() <= epsilon))[0]
 
 
 def identify(

@@ -136,6 +136,8 @@ def test_discrimination_criteria():
     z = np.array([3.2, 0, 0])  # outside every cluster: criterion 2 keeps the nearest ones
     np.testing.assert_array_equal(discriminate(z, prototypes, radii, 1e-3), [2])
     np.testing.assert_array_equal(discriminate(z, prototypes, radii, 0.5), [1, 2])
+    # epsilon 0 still keeps the nearest cluster: a search over nothing would have no answer.
+    np.testing.assert_array_equal(discriminate(z, prototypes, radii, 0.0), [2])
 
 
 @settings(max_examples=30, deadline=None)
