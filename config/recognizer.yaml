@@ -29,12 +29,14 @@ recognizer:
     enabled: true
     cost_ratio: 2.5       # verify when the runner-up object's cost is within this factor of the best
     objects: 5            # leading objects that get a coarse fit
-    starts_per_object: 4  # candidate poses tried as starting points ...
+    starts_per_object: 4  # distinct candidate poses tried as starting points ...
+    distinct_deg: 20.0    # ... at least this far apart in rotation ...
     fits_per_object: 1    # ... of which the best-overlapping start coarse fits
     finalists: 2          # objects carried on to the fine steps
-    rotation_step_deg: 8.0
-    translation_step: 0.05  # first step as a fraction of the object's bounding radius
+    rotation_step_deg: 8.0  # coarse fits: rotation only, the translation matched to the silhouette's moments
+    translation_step: 0.05  # fraction of the object's bounding radius, halved per level (fine steps)
     coarse_levels: 3
     fine_levels: 2
     max_evaluations: 150  # silhouette renders per object and stage
     tie_iou: 0.002        # another object's fit must beat the descriptors' choice by more than this
+    full_search: true     # a verified view's candidates come from the whole database, 2x views per object

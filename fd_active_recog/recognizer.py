@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -187,6 +187,13 @@ def chordal_mean(rotations: np.ndarray, weights: np.ndarray) -> np.ndarray:
     return project_to_rotation(np.einsum("n,nij->ij", weights, rotations))
 
 
+def full_search_params(params: RecognizerParams) -> RecognizerParams:
+    """The search a verified view gets: the whole database (no clusters), twice the views per
+    object and twice the pose candidates, no verification of its own."""
+    return replace(params, use_clusters=False, views_per_object=2 * params.views_per_object,
+                   max_pose_candidates=2 * params.max_pose_candidates, verify=replace(params.verify, enabled=False))
+
+
 class SingleViewRecognizer:
     """Recognises one image against a database; stateless between calls."""
 
@@ -202,6 +209,12 @@ class SingleViewRecognizer:
                 m is not None and m.name != name for m, name in zip(models, db.object_names, strict=False))):
             raise ConfigError("the models given for verification are not the database's objects in its order")
         self.models = models
+        # Verified views are searched again over the whole database, with twice the views per
+        # object: the clusters and the per-object cap of the quick search now and then leave out
+        # the true object, which no fit can then bring back.
+        v = params.verify
+        self._full_search = SingleViewRecognizer(db, full_search_params(params)) \
+            if models is not None and v.enabled and v.full_search else None
         self.k_index = db.k_index
         self.R_dbcam_obj = np.transpose(db.view_rotations(), (0, 2, 1))  # (V, 3, 3)
         self.distance = db.object_distance(np.arange(len(db.object_names)))
@@ -222,6 +235,10 @@ class SingleViewRecognizer:
             return ViewResult([], contour.flags(), False, timer.done(), contour, error=reason)
         result = self.recognize_contour(contour.polygon, camera, distance, timer)
         if self._needs_verification(result):
+            if self._full_search is not None:
+                full = self._full_search.recognize_contour(contour.polygon, camera, distance)
+                if self._have_meshes(full.candidates):
+                    result.candidates = full.candidates
             region = np.zeros_like(contour.mask)
             cv2.fillPoly(region, [np.round(contour.polygon).astype(np.int32)], 1)
             self._verify(result, contour.mask & region, camera, distance)
@@ -238,10 +255,12 @@ class SingleViewRecognizer:
             return False
         best = result.candidates[0]
         runner_up = next(c for c in result.candidates if c.object_index != best.object_index)
+        return self._have_meshes(result.candidates) and runner_up.cost <= v.cost_ratio * best.cost
+
+    def _have_meshes(self, candidates: list[Candidate]) -> bool:
         # Fits are compared with each other, so every object that would be fitted needs its mesh.
-        leading = dict.fromkeys(c.object_index for c in result.candidates)
-        have_meshes = all(self.models[i] is not None for i in list(leading)[: v.objects])
-        return have_meshes and runner_up.cost <= v.cost_ratio * best.cost
+        leading = list(dict.fromkeys(c.object_index for c in candidates))[: self.params.verify.objects]
+        return bool(leading) and all(self.models[i] is not None for i in leading)
 
     def _verify(self, result: ViewResult, mask: np.ndarray, camera: CameraIntrinsics, distance: float | None) -> None:
         """Re-rank the candidate set by the fits of its leading objects' meshes, in place.

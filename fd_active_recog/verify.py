@@ -6,6 +6,12 @@ Descriptor costs compare the scene with discrete database views, so the true obj
 a look-alike whose stored view happens to lie closer to the unseen viewpoint. A continuous pose
 fit on the mesh removes that discretisation. Successive halving bounds the cost: every leading
 object gets a coarse fit from its best candidate pose, and only the finalists get the fine steps.
+
+The coarse fit searches rotation alone, and every trial rotation gets the translation whose
+silhouette has the observed area and centroid. In one view, tilt and depth trade off (an
+elongated object tilted a few degrees more and brought closer casts a silhouette of the same
+size), so a search that moves them one at a time stalls in that valley; slaving the translation
+to the moments takes the valley out of the search.
 """
 
 from __future__ import annotations
@@ -14,12 +20,14 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from .camera import CameraIntrinsics
 from .errors import ConfigError
 from .geometry import make_transform
 from .models import ObjectModel
-from .refine import ObservedView, RefineParams, keep_distance, mean_iou, refine_pose
+from .refine import ObservedView, RefineParams, refine_pose
+from .render import render_model_silhouette
 
 
 @dataclass(frozen=True)
@@ -35,11 +43,13 @@ class VerifyParams:
     fits_per_object: int = 1  # ... the best-overlapping ones start coarse fits; the best fit counts
     finalists: int = 2  # objects whose coarse fits are carried on to the fine steps
     rotation_step_deg: float = 8.0  # first step; each level halves it
-    translation_step: float = 0.05  # first step, as a fraction of the object's bounding radius
+    translation_step: float = 0.05  # as a fraction of the object's bounding radius, halved per level (fine steps)
     coarse_levels: int = 3
     fine_levels: int = 2
     max_evaluations: int = 150  # silhouette renders per object and stage
     tie_iou: float = 0.002  # another object's fit must overlap better than the descriptors' choice by more
+    distinct_deg: float = 20.0  # starting poses of one object differ by at least this rotation
+    full_search: bool = True  # the candidates of a verified view come from a search of the whole database
 
     def __post_init__(self) -> None:
         counts = ("objects", "starts_per_object", "fits_per_object", "finalists", "coarse_levels", "max_evaluations")
@@ -50,6 +60,8 @@ class VerifyParams:
             raise ConfigError(f"recognizer.verify.fine_levels must be >= 0, got {self.fine_levels}")
         if not 0 <= self.tie_iou < 1:
             raise ConfigError(f"recognizer.verify.tie_iou must be in [0, 1), got {self.tie_iou}")
+        if not 0 <= self.distinct_deg <= 180:
+            raise ConfigError(f"recognizer.verify.distinct_deg must be in [0, 180], got {self.distinct_deg}")
         if self.cost_ratio < 1:
             raise ConfigError(f"recognizer.verify.cost_ratio must be >= 1, got {self.cost_ratio}")
         if not (self.rotation_step_deg > 0 and self.translation_step > 0):
@@ -74,6 +86,82 @@ def undistorted_mask(mask: np.ndarray, camera: CameraIntrinsics) -> np.ndarray:
     return flat > 0
 
 
+def silhouette_moments(mask: np.ndarray) -> tuple[float, np.ndarray]:
+    """Area (pixels) and centroid (u, v) of a binary mask."""
+    m = cv2.moments(mask.view(np.uint8) if mask.dtype == bool else mask, binaryImage=True)
+    area = float(m["m00"])
+    return area, np.array([m["m10"], m["m01"]]) / max(area, 1.0)
+
+
+class MomentMatchedFit:
+    """Rotation search of one mesh against one observed silhouette, the translation slaved to the
+    silhouette's area and centroid (or its centroid alone at a known distance)."""
+
+    def __init__(self, model: ObjectModel, observed: np.ndarray, camera: CameraIntrinsics,
+                 distance: float | None = None) -> None:
+        self.model, self.observed, self.camera, self.distance = model, observed, camera, distance
+        self.area, self.centroid = silhouette_moments(observed)
+        self.renders = 0
+
+    def _silhouette(self, T_cam_centred: np.ndarray) -> np.ndarray:
+        self.renders += 1
+        m = self.model
+        return render_model_silhouette(m.vertices, m.faces, T_cam_centred, self.camera, m.closed)
+
+    def matched(self, T_cam_centred: np.ndarray) -> np.ndarray:
+        """The pose moved so that its silhouette's centroid (and area, unless the distance is
+        known) is the observed one's, to first order: depth scales as the root of the area."""
+        area, centroid = silhouette_moments(self._silhouette(T_cam_centred))
+        if area == 0:
+            return T_cam_centred
+        cam, t = self.camera, T_cam_centred[:3, 3]
+        u, v = cam.project(t[None])[0] + (self.centroid - centroid)
+        ray = np.array([(u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, 1.0])
+        depth = self.distance if self.distance is not None else np.linalg.norm(t) * np.sqrt(area / self.area)
+        return make_transform(T_cam_centred[:3, :3], ray * (depth / np.linalg.norm(ray)))
+
+    def iou(self, T_cam_centred: np.ndarray) -> float:
+        """Overlap of the silhouette at a pose with the observed one."""
+        est = self._silhouette(T_cam_centred).view(bool)
+        return np.count_nonzero(est & self.observed) / max(np.count_nonzero(est | self.observed), 1)
+
+    def search(self, T_cam_centred: np.ndarray, rotation_step_deg: float, levels: int,
+               max_renders: int) -> tuple[np.ndarray, float]:
+        """(pose, IoU) after a pattern search over rotation about the object centre, each trial
+        with its matched translation; the step halves when no move improves."""
+        best_T = self.matched(T_cam_centred)
+        best = self.iou(best_T)
+        step = np.radians(rotation_step_deg)
+        for _ in range(levels):
+            improved = True
+            while improved and self.renders < max_renders:
+                improved = False
+                for axis in range(3):
+                    for sign in (1.0, -1.0):
+                        R = Rotation.from_rotvec(sign * step * np.eye(3)[axis]).as_matrix() @ best_T[:3, :3]
+                        T = self.matched(make_transform(R, best_T[:3, 3]))
+                        score = self.iou(T)
+                        if score > best + 1e-6:
+                            best, best_T, improved = score, T, True
+            step /= 2
+        return best_T, best
+
+
+def distinct_poses(poses: list[np.ndarray], count: int, min_angle_deg: float) -> list[int]:
+    """Indices of up to `count` poses, best first, each at least `min_angle_deg` in rotation from
+    those before it. The leading candidates of an object are often one pose seen from neighbouring
+    views, while a single silhouette also fits its depth-reversed twin (tilted towards the camera
+    instead of away), and only distinct starts reach both."""
+    picked: list[int] = []
+    cos_limit = np.cos(np.radians(min_angle_deg))
+    for k, T in enumerate(poses):
+        if all((np.trace(poses[j][:3, :3].T @ T[:3, :3]) - 1.0) / 2.0 < cos_limit for j in picked):
+            picked.append(k)
+            if len(picked) == count:
+                break
+    return picked
+
+
 def fit_objects(
     candidates: list[tuple[int, list[np.ndarray]]],
     mask: np.ndarray,
@@ -91,28 +179,30 @@ def fit_objects(
     """
     views = [ObservedView(undistorted_mask(mask, camera), camera, np.eye(4))]
 
-    def place(T_centred: np.ndarray) -> np.ndarray:
-        return T_centred if distance is None else keep_distance(T_centred, np.eye(4), distance)
-
-    def stage(fit: Fit, first_level: int, levels: int) -> Fit:
-        m, shrink = models[fit.object_index], 0.5**first_level
-        steps = RefineParams(params.rotation_step_deg * shrink, params.translation_step * m.radius * shrink, levels,
-                             params.max_evaluations)
+    def fine(fit: Fit) -> Fit:
+        m, shrink = models[fit.object_index], 0.5**params.coarse_levels
+        steps = RefineParams(params.rotation_step_deg * shrink, params.translation_step * m.radius * shrink,
+                             params.fine_levels, params.max_evaluations)
         T, _, iou = refine_pose(m.vertices, m.faces, fit.T_cam_obj, views, steps, distance, m.closed)
         return Fit(fit.object_index, fit.start, iou, T)
 
     coarse: list[Fit] = []  # T_cam_obj holds the centred frame until the end
     for index, poses in candidates[: params.objects]:
         m = models[index]
-        # Starts are judged where the fit will hold them: at the known distance, if there is one.
-        starts = [place(T @ make_transform(np.eye(3), m.centre)) for T in poses[: params.starts_per_object]]
-        overlap = [mean_iou(m.vertices, m.faces, T, views, m.closed) for T in starts]
-        tries = [stage(Fit(index, int(k), overlap[k], starts[k]), 0, params.coarse_levels)
-                 for k in np.argsort(overlap)[::-1][: params.fits_per_object]]
+        search = MomentMatchedFit(m, views[0].mask, camera, distance)
+        # Starts are judged where the fit will hold them: moved onto the observed moments.
+        picked = distinct_poses(poses, params.starts_per_object, params.distinct_deg)
+        starts = [search.matched(poses[k] @ make_transform(np.eye(3), m.centre)) for k in picked]
+        overlap = [search.iou(T) for T in starts]
+        tries = []
+        for k in np.argsort(overlap)[::-1][: params.fits_per_object]:
+            search.renders = 0
+            T, iou = search.search(starts[k], params.rotation_step_deg, params.coarse_levels, params.max_evaluations)
+            tries.append(Fit(index, picked[k], iou, T))
         coarse.append(max(tries, key=lambda f: f.iou))
     coarse.sort(key=lambda f: -f.iou)
     finalists = coarse[: params.finalists] if params.fine_levels else []
-    fitted = [stage(f, params.coarse_levels, params.fine_levels) for f in finalists]
+    fitted = [fine(f) for f in finalists]
     ranked = sorted(fitted + coarse[len(finalists):], key=lambda f: -f.iou)
     leader = next(k for k, f in enumerate(ranked) if f.object_index == candidates[0][0])
     if ranked[leader].iou >= ranked[0].iou - params.tie_iou:

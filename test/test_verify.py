@@ -16,11 +16,18 @@ from fd_active_recog.database import BuildSettings, build_database
 from fd_active_recog.errors import ConfigError, ImageError
 from fd_active_recog.geometry import make_transform
 from fd_active_recog.models import build_model, make_primitive
-from fd_active_recog.recognizer import RecognizerParams, SingleViewRecognizer
+from fd_active_recog.recognizer import RecognizerParams, SingleViewRecognizer, full_search_params
 from fd_active_recog.refine import ObservedView, RefineParams, keep_distance, refine_pose
 from fd_active_recog.render import render_model_silhouette
 from fd_active_recog.scenes import SceneRenderer, random_pose
-from fd_active_recog.verify import VerifyParams, fit_objects, undistorted_mask
+from fd_active_recog.verify import (
+    MomentMatchedFit,
+    VerifyParams,
+    distinct_poses,
+    fit_objects,
+    silhouette_moments,
+    undistorted_mask,
+)
 from fd_active_recog.viewsphere import view_sphere_for_count
 
 
@@ -36,6 +43,7 @@ def look_alikes():
 def test_verification_corrects_look_alikes_that_descriptors_confuse(look_alikes, camera):
     objects, db = look_alikes
     plain, verified = SingleViewRecognizer(db), SingleViewRecognizer(db, models=objects)
+    full = SingleViewRecognizer(db, full_search_params(RecognizerParams()))
     rng = np.random.default_rng(0)
     renderer = SceneRenderer(camera)
     right_plain = right_verified = 0
@@ -54,7 +62,8 @@ def test_verification_corrects_look_alikes_that_descriptors_confuse(look_alikes,
                                                objects[best.object_index].faces, best.T_cam_obj, camera) > 0
                 truth = scene.mask > 0
                 assert (mask & truth).sum() / (mask | truth).sum() == pytest.approx(best.iou, abs=0.03)
-                assert sorted(b.objects) == sorted(a.objects)  # re-ranked, not pruned
+                # Re-ranked, not pruned: the objects of the full search, in another order.
+                assert sorted(b.objects) == sorted(full.recognize(scene.image, camera).objects)
     assert right_verified >= right_plain + 4 and right_verified >= 18
 
 
@@ -76,7 +85,7 @@ def test_verification_is_skipped_when_the_runner_up_is_far_behind(look_alikes, c
 def test_ties_keep_the_descriptors_choice(look_alikes, camera):
     objects, db = look_alikes
     plain = SingleViewRecognizer(db)
-    tied = SingleViewRecognizer(db, RecognizerParams(verify=VerifyParams(tie_iou=0.99)), objects)
+    tied = SingleViewRecognizer(db, RecognizerParams(verify=VerifyParams(tie_iou=0.99, full_search=False)), objects)
     rng = np.random.default_rng(0)
     renderer, verified = SceneRenderer(camera), 0
     for _ in range(6):
@@ -86,6 +95,78 @@ def test_ties_keep_the_descriptors_choice(look_alikes, camera):
             assert b.objects[0] == a.objects[0]
             verified += b.verified
     assert verified >= 3
+
+
+def test_a_verified_view_is_searched_again_over_the_whole_database(look_alikes, camera):
+    # Small clusters and only the nearest one kept: the quick search often leaves objects out,
+    # the true one too. Every pose candidate stays in the set, so the sets show what was searched.
+    objects, _ = look_alikes
+    cone = build_model("cone", make_primitive("cone", radius=0.05, height=0.12), "p")
+    three = [*objects, cone]
+    db = build_database(three, view_sphere_for_count(80), BuildSettings(chi=0.5, clusters=20), progress=False)
+    narrow = {"epsilon": 0.0, "identify_ratio": 1e3, "fine_ratio": 1e3, "max_candidates": 100}
+    quick = SingleViewRecognizer(db, RecognizerParams(**narrow))
+    full = SingleViewRecognizer(db, full_search_params(RecognizerParams(**narrow)))
+    with_full = SingleViewRecognizer(db, RecognizerParams(**narrow, verify=VerifyParams(cost_ratio=1e9)), three)
+    without = SingleViewRecognizer(
+        db, RecognizerParams(**narrow, verify=VerifyParams(cost_ratio=1e9, full_search=False)), three)
+    rng = np.random.default_rng(5)
+    renderer, verified, recovered = SceneRenderer(camera), 0, 0
+    for _ in range(5):
+        for m in three:
+            image = renderer.render(m, random_pose(rng, camera), rng).image
+            a, b = with_full.recognize(image, camera), without.recognize(image, camera)
+            assert a.verified == b.verified  # the quick search decides whether to verify
+            if not b.verified:
+                continue
+            verified += 1
+            assert sorted(b.objects) == sorted(quick.recognize(image, camera).objects)
+            assert sorted(a.objects) == sorted(full.recognize(image, camera).objects) and len(set(a.objects)) == 3
+            recovered += m.name in a.objects and m.name not in b.objects
+    assert verified >= 5 and recovered >= 1
+
+
+def test_moment_matching_puts_the_silhouette_on_the_observed_one(look_alikes, camera):
+    box = look_alikes[0][1]
+    T_true = make_transform(Rotation.from_euler("xyz", [0.4, 0.3, 0.2]).as_matrix(), [0.03, -0.02, 0.5])
+    observed = render_model_silhouette(box.vertices, box.faces, T_true, camera) > 0
+    # 1.5 cm to the side and 8 % too far: the silhouette is shifted and too small.
+    off = make_transform(T_true[:3, :3], T_true[:3, 3] * 1.08 + [0.015, 0.0, 0.0])
+    fit = MomentMatchedFit(box, observed, camera)
+    assert fit.iou(off) < 0.8
+    matched = fit.matched(fit.matched(off))
+    assert fit.iou(matched) > 0.99
+    assert np.linalg.norm(matched[:3, 3] - T_true[:3, 3]) < 0.002
+    area, centroid = silhouette_moments(render_model_silhouette(box.vertices, box.faces, matched, camera))
+    assert area == pytest.approx(observed.sum(), rel=0.01)
+    assert np.allclose(centroid, silhouette_moments(observed)[1], atol=0.3)
+    # At a known distance only the centroid is matched, and the distance is kept.
+    held = MomentMatchedFit(box, observed, camera, distance=0.6).matched(off)
+    assert np.linalg.norm(held[:3, 3]) == pytest.approx(0.6)
+
+
+def test_the_rotation_search_gets_out_of_the_tilt_and_depth_valley(camera):
+    # A rod tilted 10 degrees too far towards the camera, at the depth where its silhouette has
+    # the observed size: a search that moves tilt and depth one at a time stalls there.
+    rod = build_model("rod", make_primitive("box", extents=[0.03, 0.04, 0.2]), "p")
+    T_true = make_transform(Rotation.from_euler("xyz", [1.0, 0.3, 0.2]).as_matrix(), [0.02, -0.01, 0.5])
+    observed = render_model_silhouette(rod.vertices, rod.faces, T_true, camera) > 0
+    tilted = Rotation.from_rotvec([np.radians(10.0), 0.0, 0.0]).as_matrix() @ T_true[:3, :3]
+    fit = MomentMatchedFit(rod, observed, camera)
+    start = fit.matched(make_transform(tilted, T_true[:3, 3]))
+    _, _, iou_coordinatewise = refine_pose(rod.vertices, rod.faces, start, [ObservedView(observed, camera, np.eye(4))],
+                                           RefineParams(8.0, 0.05 * rod.radius, 3, 150), closed=rod.closed)
+    T, iou = fit.search(start, 8.0, 3, 150)
+    assert iou > 0.98 and iou > iou_coordinatewise + 0.01
+    assert np.degrees(Rotation.from_matrix(T[:3, :3] @ T_true[:3, :3].T).magnitude()) < 3.0
+
+
+def test_fit_starts_are_distinct_poses():
+    R = [Rotation.from_euler("z", a, degrees=True).as_matrix() for a in (0, 5, 30, 32, 90, 180)]
+    poses = [make_transform(r, [0, 0, 0.5]) for r in R]
+    assert distinct_poses(poses, 4, 20.0) == [0, 2, 4, 5]
+    assert distinct_poses(poses, 2, 20.0) == [0, 2]
+    assert distinct_poses(poses, 6, 1.0) == [0, 1, 2, 3, 4, 5]
 
 
 def test_fitted_poses_are_in_the_mesh_frame(small_db, models, camera):
@@ -177,6 +258,8 @@ def test_verify_parameters_are_checked():
     assert RecognizerParams.from_dict({"verify": False}).verify == VerifyParams(enabled=False)
     with pytest.raises(ConfigError, match="tie_iou"):
         RecognizerParams.from_dict({"verify": {"tie_iou": 1.5}})
+    with pytest.raises(ConfigError, match="distinct_deg"):
+        RecognizerParams.from_dict({"verify": {"distinct_deg": -1}})
     with pytest.raises(ConfigError, match="cost_ratio"):
         RecognizerParams.from_dict({"verify": {"cost_ratio": 0.5}})
     with pytest.raises(ConfigError, match="verify"):
