@@ -238,7 +238,7 @@ class SingleViewRecognizer:
             if self._full_search is not None:
                 full = self._full_search.recognize_contour(contour.polygon, camera, distance)
                 if self._have_meshes(full.candidates):
-                    result.candidates = full.candidates
+                    result.candidates, result.ambiguous = full.candidates, full.ambiguous
             region = np.zeros_like(contour.mask)
             cv2.fillPoly(region, [np.round(contour.polygon).astype(np.int32)], 1)
             self._verify(result, contour.mask & region, camera, distance)
