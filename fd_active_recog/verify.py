@@ -1,21 +1,24 @@
 """Silhouette verification of one view: when the candidate set holds several objects, the
-leading ones are fitted to the segmented silhouette in 6-DoF with their meshes, and the object
-whose fitted silhouette overlaps the scene best ranks first.
+leading ones' meshes are fitted to the segmented silhouette, and the object whose fitted
+silhouette overlaps the scene best ranks first.
 
 Descriptor costs compare the scene with discrete database views, so the true object can lose to
 a look-alike whose stored view happens to lie closer to the unseen viewpoint. A continuous pose
 fit on the mesh removes that discretisation. Successive halving bounds the cost: every leading
-object gets a coarse fit from its best candidate pose, and only the finalists get the fine steps.
+object gets a coarse fit from the best-overlapping of its distinct candidate poses, and only the
+finalists get the fine 6-DoF steps.
 
 The coarse fit searches rotation alone, and every trial rotation gets the translation whose
 silhouette has the observed area and centroid. In one view, tilt and depth trade off (an
 elongated object tilted a few degrees more and brought closer casts a silhouette of the same
 size), so a search that moves them one at a time stalls in that valley; slaving the translation
-to the moments takes the valley out of the search.
+to the moments takes the valley out of the search. A silhouette cut by the image border has the
+moments of its visible part only, so it gets the 6-DoF search from the start instead.
 """
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import cv2
@@ -26,7 +29,7 @@ from .camera import CameraIntrinsics
 from .errors import ConfigError
 from .geometry import make_transform
 from .models import ObjectModel
-from .refine import ObservedView, RefineParams, refine_pose
+from .refine import ObservedView, RefineParams, keep_distance, refine_pose
 from .render import render_model_silhouette
 
 
@@ -39,14 +42,17 @@ class VerifyParams:
     # hold a second object only through the recognizer's absolute floor are clear-cut already.
     cost_ratio: float = 2.5
     objects: int = 5  # leading objects of the candidate set that get a coarse fit
-    starts_per_object: int = 4  # of each object's leading candidate poses ...
+    starts_per_object: int = 4  # of each object's leading distinct candidate poses ...
     fits_per_object: int = 1  # ... the best-overlapping ones start coarse fits; the best fit counts
     finalists: int = 2  # objects whose coarse fits are carried on to the fine steps
     rotation_step_deg: float = 8.0  # first step; each level halves it
-    translation_step: float = 0.05  # as a fraction of the object's bounding radius, halved per level (fine steps)
+    # First translation step of a 6-DoF search that starts at the coarse level, as a fraction of
+    # the object's bounding radius; halved with the rotation step, so the fine steps start at
+    # translation_step * 0.5**coarse_levels.
+    translation_step: float = 0.05
     coarse_levels: int = 3
     fine_levels: int = 2
-    max_evaluations: int = 150  # silhouette renders per object and stage
+    max_evaluations: int = 150  # silhouette renders per fit and stage (a coarse trial takes two)
     tie_iou: float = 0.002  # another object's fit must overlap better than the descriptors' choice by more
     distinct_deg: float = 20.0  # starting poses of one object differ by at least this rotation
     full_search: bool = True  # the candidates of a verified view come from a search of the whole database
@@ -86,6 +92,11 @@ def undistorted_mask(mask: np.ndarray, camera: CameraIntrinsics) -> np.ndarray:
     return flat > 0
 
 
+def touches_border(mask: np.ndarray) -> bool:
+    """True when a mask reaches the outermost rows or columns of the image."""
+    return bool(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
+
+
 def silhouette_moments(mask: np.ndarray) -> tuple[float, np.ndarray]:
     """Area (pixels) and centroid (u, v) of a binary mask."""
     m = cv2.moments(mask.view(np.uint8) if mask.dtype == bool else mask, binaryImage=True)
@@ -101,6 +112,8 @@ class MomentMatchedFit:
                  distance: float | None = None) -> None:
         self.model, self.observed, self.camera, self.distance = model, observed, camera, distance
         self.area, self.centroid = silhouette_moments(observed)
+        # Moments of a silhouette cut by the border (or of none) say nothing about the pose.
+        self.usable = self.area > 0 and not touches_border(observed)
         self.renders = 0
 
     def _silhouette(self, T_cam_centred: np.ndarray) -> np.ndarray:
@@ -110,10 +123,15 @@ class MomentMatchedFit:
 
     def matched(self, T_cam_centred: np.ndarray) -> np.ndarray:
         """The pose moved so that its silhouette's centroid (and area, unless the distance is
-        known) is the observed one's, to first order: depth scales as the root of the area."""
-        area, centroid = silhouette_moments(self._silhouette(T_cam_centred))
-        if area == 0:
-            return T_cam_centred
+        known) is the observed one's, to first order: depth scales as the root of the area. Where
+        the moments are unusable, only a known distance is imposed."""
+        held = T_cam_centred if self.distance is None else keep_distance(T_cam_centred, np.eye(4), self.distance)
+        if not self.usable:
+            return held
+        rendered = self._silhouette(T_cam_centred)
+        area, centroid = silhouette_moments(rendered)
+        if area == 0 or touches_border(rendered):
+            return held
         cam, t = self.camera, T_cam_centred[:3, 3]
         u, v = cam.project(t[None])[0] + (self.centroid - centroid)
         ray = np.array([(u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, 1.0])
@@ -128,21 +146,24 @@ class MomentMatchedFit:
     def search(self, T_cam_centred: np.ndarray, rotation_step_deg: float, levels: int,
                max_renders: int) -> tuple[np.ndarray, float]:
         """(pose, IoU) after a pattern search over rotation about the object centre, each trial
-        with its matched translation; the step halves when no move improves."""
+        with its matched translation; the step halves when no move improves, and the search stops
+        when it has rendered `max_renders` silhouettes."""
+        self.renders = 0
         best_T = self.matched(T_cam_centred)
         best = self.iou(best_T)
         step = np.radians(rotation_step_deg)
         for _ in range(levels):
             improved = True
-            while improved and self.renders < max_renders:
+            while improved:
                 improved = False
-                for axis in range(3):
-                    for sign in (1.0, -1.0):
-                        R = Rotation.from_rotvec(sign * step * np.eye(3)[axis]).as_matrix() @ best_T[:3, :3]
-                        T = self.matched(make_transform(R, best_T[:3, 3]))
-                        score = self.iou(T)
-                        if score > best + 1e-6:
-                            best, best_T, improved = score, T, True
+                for axis, sign in itertools.product(range(3), (1.0, -1.0)):
+                    if self.renders >= max_renders:
+                        return best_T, best
+                    R = Rotation.from_rotvec(sign * step * np.eye(3)[axis]).as_matrix() @ best_T[:3, :3]
+                    T = self.matched(make_transform(R, best_T[:3, 3]))
+                    score = self.iou(T)
+                    if score > best + 1e-6:
+                        best, best_T, improved = score, T, True
             step /= 2
         return best_T, best
 
@@ -155,7 +176,7 @@ def distinct_poses(poses: list[np.ndarray], count: int, min_angle_deg: float) ->
     picked: list[int] = []
     cos_limit = np.cos(np.radians(min_angle_deg))
     for k, T in enumerate(poses):
-        if all((np.trace(poses[j][:3, :3].T @ T[:3, :3]) - 1.0) / 2.0 < cos_limit for j in picked):
+        if all((np.trace(poses[j][:3, :3].T @ T[:3, :3]) - 1.0) / 2.0 <= cos_limit for j in picked):
             picked.append(k)
             if len(picked) == count:
                 break
@@ -179,11 +200,15 @@ def fit_objects(
     """
     views = [ObservedView(undistorted_mask(mask, camera), camera, np.eye(4))]
 
-    def fine(fit: Fit) -> Fit:
-        m, shrink = models[fit.object_index], 0.5**params.coarse_levels
+    def six_dof(m: ObjectModel, T: np.ndarray, first_level: int, levels: int) -> tuple[np.ndarray, float]:
+        shrink = 0.5**first_level
         steps = RefineParams(params.rotation_step_deg * shrink, params.translation_step * m.radius * shrink,
-                             params.fine_levels, params.max_evaluations)
-        T, _, iou = refine_pose(m.vertices, m.faces, fit.T_cam_obj, views, steps, distance, m.closed)
+                             levels, params.max_evaluations)
+        T, _, iou = refine_pose(m.vertices, m.faces, T, views, steps, distance, m.closed)
+        return T, iou
+
+    def fine(fit: Fit) -> Fit:
+        T, iou = six_dof(models[fit.object_index], fit.T_cam_obj, params.coarse_levels, params.fine_levels)
         return Fit(fit.object_index, fit.start, iou, T)
 
     coarse: list[Fit] = []  # T_cam_obj holds the centred frame until the end
@@ -196,8 +221,11 @@ def fit_objects(
         overlap = [search.iou(T) for T in starts]
         tries = []
         for k in np.argsort(overlap)[::-1][: params.fits_per_object]:
-            search.renders = 0
-            T, iou = search.search(starts[k], params.rotation_step_deg, params.coarse_levels, params.max_evaluations)
+            if search.usable:
+                T, iou = search.search(starts[k], params.rotation_step_deg, params.coarse_levels,
+                                       params.max_evaluations)
+            else:
+                T, iou = six_dof(m, starts[k], 0, params.coarse_levels)
             tries.append(Fit(index, picked[k], iou, T))
         coarse.append(max(tries, key=lambda f: f.iou))
     coarse.sort(key=lambda f: -f.iou)

@@ -110,8 +110,11 @@ def test_a_verified_view_is_searched_again_over_the_whole_database(look_alikes, 
     with_full = SingleViewRecognizer(db, RecognizerParams(**narrow, verify=VerifyParams(cost_ratio=1e9)), three)
     without = SingleViewRecognizer(
         db, RecognizerParams(**narrow, verify=VerifyParams(cost_ratio=1e9, full_search=False)), three)
+    # Without the cone's mesh, a full set that needs it gives way to the quick set, when that one does not.
+    no_cone = SingleViewRecognizer(db, RecognizerParams(**narrow, verify=VerifyParams(cost_ratio=1e9)),
+                                   [*objects, None])
     rng = np.random.default_rng(5)
-    renderer, verified, recovered = SceneRenderer(camera), 0, 0
+    renderer, verified, recovered, fell_back = SceneRenderer(camera), 0, 0, 0
     for _ in range(5):
         for m in three:
             image = renderer.render(m, random_pose(rng, camera), rng).image
@@ -123,7 +126,11 @@ def test_a_verified_view_is_searched_again_over_the_whole_database(look_alikes, 
             assert sorted(b.objects) == sorted(quick.recognize(image, camera).objects)
             assert sorted(a.objects) == sorted(full.recognize(image, camera).objects) and len(set(a.objects)) == 3
             recovered += m.name in a.objects and m.name not in b.objects
-    assert verified >= 5 and recovered >= 1
+            if "cone" not in b.objects:
+                c = no_cone.recognize(image, camera)
+                assert c.verified and sorted(c.objects) == sorted(b.objects)
+                fell_back += 1
+    assert verified >= 5 and recovered >= 1 and fell_back >= 1
 
 
 def test_moment_matching_puts_the_silhouette_on_the_observed_one(look_alikes, camera):
@@ -141,8 +148,31 @@ def test_moment_matching_puts_the_silhouette_on_the_observed_one(look_alikes, ca
     assert area == pytest.approx(observed.sum(), rel=0.01)
     assert np.allclose(centroid, silhouette_moments(observed)[1], atol=0.3)
     # At a known distance only the centroid is matched, and the distance is kept.
-    held = MomentMatchedFit(box, observed, camera, distance=0.6).matched(off)
+    held_fit = MomentMatchedFit(box, observed, camera, distance=0.6)
+    held = held_fit.matched(held_fit.matched(off))
     assert np.linalg.norm(held[:3, 3]) == pytest.approx(0.6)
+    held_centroid = silhouette_moments(render_model_silhouette(box.vertices, box.faces, held, camera))[1]
+    assert np.allclose(held_centroid, silhouette_moments(observed)[1], atol=0.5)
+
+
+def test_a_silhouette_cut_by_the_border_gets_the_6dof_search(look_alikes, camera):
+    # Its moments are those of the visible part: matching them would drag the pose off.
+    box = look_alikes[0][1]
+    T_true = make_transform(Rotation.from_euler("xyz", [0.4, 0.3, 0.2]).as_matrix(), [0.28, 0.0, 0.5])
+    observed = render_model_silhouette(box.vertices, box.faces, T_true, camera) > 0
+    assert observed[:, -1].any() and observed[:, 0].sum() == 0
+    assert not MomentMatchedFit(box, observed, camera).usable
+    start = T_true @ make_transform(Rotation.from_euler("z", 4, degrees=True).as_matrix(), [0.01, 0.005, 0.0])
+    [fit] = fit_objects([(1, [start @ make_transform(np.eye(3), -box.centre)])], observed, camera, look_alikes[0][:2])
+    assert fit.iou > 0.97
+    assert np.linalg.norm(fit.T_cam_obj[:3, 3] + fit.T_cam_obj[:3, :3] @ box.centre - T_true[:3, 3]) < 0.005
+
+
+def test_an_empty_silhouette_gives_no_overlap_rather_than_an_error(look_alikes, camera):
+    objects = look_alikes[0]
+    T = make_transform(np.eye(3), [0.0, 0.0, 0.5])
+    fits = fit_objects([(0, [T]), (1, [T])], np.zeros((camera.height, camera.width), bool), camera, objects)
+    assert [f.iou for f in fits] == [0.0, 0.0] and fits[0].object_index == 0
 
 
 def test_the_rotation_search_gets_out_of_the_tilt_and_depth_valley(camera):
@@ -167,6 +197,7 @@ def test_fit_starts_are_distinct_poses():
     assert distinct_poses(poses, 4, 20.0) == [0, 2, 4, 5]
     assert distinct_poses(poses, 2, 20.0) == [0, 2]
     assert distinct_poses(poses, 6, 1.0) == [0, 1, 2, 3, 4, 5]
+    assert distinct_poses([poses[0], poses[0]], 2, 0.0) == [0, 1]
 
 
 def test_fitted_poses_are_in_the_mesh_frame(small_db, models, camera):
@@ -193,9 +224,12 @@ def test_the_fit_starts_from_the_best_overlapping_candidate_and_says_so(look_ali
     mask = render_model_silhouette(box.vertices, box.faces, T_true, camera) > 0
     T_own = T_true @ make_transform(np.eye(3), -box.centre)
     far_off = T_own @ make_transform(Rotation.from_euler("x", 90, degrees=True).as_matrix(), [0, 0, 0])
-    fits = fit_objects([(1, [far_off, T_own]), (0, [T_own])], mask, camera, objects)
+    # The second pose is the first seen from a neighbouring view: not a distinct start, so the
+    # true pose is the second start but the third candidate, and `start` counts candidates.
+    near_far_off = far_off @ make_transform(Rotation.from_euler("y", 5, degrees=True).as_matrix(), [0, 0, 0])
+    fits = fit_objects([(1, [far_off, near_far_off, T_own]), (0, [T_own])], mask, camera, objects)
     fit = next(f for f in fits if f.object_index == 1)
-    assert fit.start == 1 and fit.iou > 0.99
+    assert fit.start == 2 and fit.iou > 0.99
 
 
 def test_stray_blobs_do_not_count_against_the_fit(look_alikes, camera):
@@ -227,23 +261,32 @@ def test_a_missing_mesh_only_stops_the_views_that_need_it(look_alikes, camera):
     cone = build_model("cone", make_primitive("cone", radius=0.05, height=0.12), "p")
     three = [*objects, cone]
     db = build_database(three, view_sphere_for_count(80), BuildSettings(chi=0.5, clusters=5), progress=False)
-    full = SingleViewRecognizer(db, models=three)
-    partial = SingleViewRecognizer(db, models=[*objects, None])
+    params = RecognizerParams(verify=VerifyParams(cost_ratio=1e9))
+    quick, full = SingleViewRecognizer(db, params), SingleViewRecognizer(db, full_search_params(params))
+    with_cone = SingleViewRecognizer(db, params, three)
+    without_cone = SingleViewRecognizer(db, params, [*objects, None])
     rng = np.random.default_rng(0)
-    renderer, kept, stopped = SceneRenderer(camera), 0, 0
-    for _ in range(8):
-        for m in objects:
-            scene = renderer.render(m, random_pose(rng, camera), rng)
-            a, b = full.recognize(scene.image, camera), partial.recognize(scene.image, camera)
+    renderer = SceneRenderer(camera)
+    counts = {"stopped": 0, "quick set verified": 0, "full set verified": 0}
+    for _ in range(6):
+        for m in three:
+            image = renderer.render(m, random_pose(rng, camera), rng).image
+            a, b = with_cone.recognize(image, camera), without_cone.recognize(image, camera)
             if not a.verified:
                 assert not b.verified
-            elif "cone" in a.objects[:5]:
+                continue
+            quick_leaders = list(dict.fromkeys(quick.recognize(image, camera).objects))[:5]
+            full_set = full.recognize(image, camera).objects
+            if "cone" in quick_leaders:  # the view needs the cone's fit: ranked by descriptors
                 assert not b.verified
-                stopped += 1
+                counts["stopped"] += 1
+            elif "cone" in list(dict.fromkeys(full_set))[:5]:  # only the full search needs it
+                assert b.verified and sorted(b.objects) == sorted(quick.recognize(image, camera).objects)
+                counts["quick set verified"] += 1
             else:
-                assert b.verified and b.objects == a.objects
-                kept += 1
-    assert kept >= 3
+                assert b.verified and b.objects == a.objects and sorted(b.objects) == sorted(full_set)
+                counts["full set verified"] += 1
+    assert counts["stopped"] >= 1 and counts["full set verified"] + counts["quick set verified"] >= 3, counts
 
 
 def test_models_must_match_the_database(look_alikes):
