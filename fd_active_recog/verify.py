@@ -52,7 +52,9 @@ class VerifyParams:
     translation_step: float = 0.05
     coarse_levels: int = 3
     fine_levels: int = 2
-    max_evaluations: int = 150  # silhouette renders per fit and stage (a coarse trial takes two)
+    # Silhouette renders per fit and stage (a coarse trial takes two; the 6-DoF search checks
+    # once per sweep of 12 trials, so it may go over by up to 11).
+    max_evaluations: int = 150
     tie_iou: float = 0.002  # another object's fit must overlap better than the descriptors' choice by more
     distinct_deg: float = 20.0  # starting poses of one object differ by at least this rotation
     full_search: bool = True  # the candidates of a verified view come from a search of the whole database
@@ -109,11 +111,13 @@ class MomentMatchedFit:
     silhouette's area and centroid (or its centroid alone at a known distance)."""
 
     def __init__(self, model: ObjectModel, observed: np.ndarray, camera: CameraIntrinsics,
-                 distance: float | None = None) -> None:
+                 distance: float | None = None, cut_by_border: bool = False) -> None:
+        """`cut_by_border`: the camera's own image cut the silhouette (undistortion can move the
+        cut edge off the border of the observed mask)."""
         self.model, self.observed, self.camera, self.distance = model, observed, camera, distance
         self.area, self.centroid = silhouette_moments(observed)
         # Moments of a silhouette cut by the border (or of none) say nothing about the pose.
-        self.usable = self.area > 0 and not touches_border(observed)
+        self.usable = self.area > 0 and not cut_by_border and not touches_border(observed)
         self.renders = 0
 
     def _silhouette(self, T_cam_centred: np.ndarray) -> np.ndarray:
@@ -157,7 +161,7 @@ class MomentMatchedFit:
             while improved:
                 improved = False
                 for axis, sign in itertools.product(range(3), (1.0, -1.0)):
-                    if self.renders >= max_renders:
+                    if self.renders + 2 > max_renders:  # a trial renders twice
                         return best_T, best
                     R = Rotation.from_rotvec(sign * step * np.eye(3)[axis]).as_matrix() @ best_T[:3, :3]
                     T = self.matched(make_transform(R, best_T[:3, 3]))
@@ -176,7 +180,7 @@ def distinct_poses(poses: list[np.ndarray], count: int, min_angle_deg: float) ->
     picked: list[int] = []
     cos_limit = np.cos(np.radians(min_angle_deg))
     for k, T in enumerate(poses):
-        if all((np.trace(poses[j][:3, :3].T @ T[:3, :3]) - 1.0) / 2.0 <= cos_limit for j in picked):
+        if all(min((np.trace(poses[j][:3, :3].T @ T[:3, :3]) - 1.0) / 2.0, 1.0) <= cos_limit for j in picked):
             picked.append(k)
             if len(picked) == count:
                 break
@@ -199,6 +203,7 @@ def fit_objects(
     the object centre is held during the fits.
     """
     views = [ObservedView(undistorted_mask(mask, camera), camera, np.eye(4))]
+    cut = touches_border(mask)
 
     def six_dof(m: ObjectModel, T: np.ndarray, first_level: int, levels: int) -> tuple[np.ndarray, float]:
         shrink = 0.5**first_level
@@ -214,7 +219,7 @@ def fit_objects(
     coarse: list[Fit] = []  # T_cam_obj holds the centred frame until the end
     for index, poses in candidates[: params.objects]:
         m = models[index]
-        search = MomentMatchedFit(m, views[0].mask, camera, distance)
+        search = MomentMatchedFit(m, views[0].mask, camera, distance, cut)
         # Starts are judged where the fit will hold them: moved onto the observed moments.
         picked = distinct_poses(poses, params.starts_per_object, params.distinct_deg)
         starts = [search.matched(poses[k] @ make_transform(np.eye(3), m.centre)) for k in picked]

@@ -67,7 +67,7 @@ def test_verification_corrects_look_alikes_that_descriptors_confuse(look_alikes,
     assert right_verified >= right_plain + 4 and right_verified >= 18
 
 
-def test_verification_is_skipped_when_the_runner_up_is_far_behind(look_alikes, camera):
+def test_verification_follows_cost_ratio_and_its_switch(look_alikes, camera):
     objects, db = look_alikes
     rng = np.random.default_rng(3)
     renderer, plain = SceneRenderer(camera), SingleViewRecognizer(db)
@@ -155,8 +155,13 @@ def test_moment_matching_puts_the_silhouette_on_the_observed_one(look_alikes, ca
     assert np.allclose(held_centroid, silhouette_moments(observed)[1], atol=0.5)
 
 
-def test_a_silhouette_cut_by_the_border_gets_the_6dof_search(look_alikes, camera):
+def _no_moment_search(*args, **kwargs):
+    raise AssertionError("the moment-matched search ran")
+
+
+def test_a_silhouette_cut_by_the_border_gets_the_6dof_search(look_alikes, camera, monkeypatch):
     # Its moments are those of the visible part: matching them would drag the pose off.
+    monkeypatch.setattr(MomentMatchedFit, "search", _no_moment_search)
     box = look_alikes[0][1]
     T_true = make_transform(Rotation.from_euler("xyz", [0.4, 0.3, 0.2]).as_matrix(), [0.28, 0.0, 0.5])
     observed = render_model_silhouette(box.vertices, box.faces, T_true, camera) > 0
@@ -166,6 +171,20 @@ def test_a_silhouette_cut_by_the_border_gets_the_6dof_search(look_alikes, camera
     [fit] = fit_objects([(1, [start @ make_transform(np.eye(3), -box.centre)])], observed, camera, look_alikes[0][:2])
     assert fit.iou > 0.97
     assert np.linalg.norm(fit.T_cam_obj[:3, 3] + fit.T_cam_obj[:3, :3] @ box.centre - T_true[:3, 3]) < 0.005
+
+
+def test_a_cut_that_undistortion_moves_off_the_border_still_counts(look_alikes, camera, monkeypatch):
+    # Pincushion distortion undone leaves black edges: the cut silhouette then ends inside the
+    # undistorted mask, but the camera's image did cut it.
+    monkeypatch.setattr(MomentMatchedFit, "search", _no_moment_search)
+    box = look_alikes[0][1]
+    lens = CameraIntrinsics(camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy,
+                            "plumb_bob", (0.3, 0.0, 0.0, 0.0, 0.0))
+    T_true = make_transform(Rotation.from_euler("xyz", [0.4, 0.3, 0.2]).as_matrix(), [0.28, 0.0, 0.5])
+    raw = render_model_silhouette(box.vertices, box.faces, T_true, camera) > 0
+    assert raw[:, -1].any() and not undistorted_mask(raw, lens)[:, -1].any()
+    [fit] = fit_objects([(1, [T_true @ make_transform(np.eye(3), -box.centre)])], raw, lens, look_alikes[0][:2])
+    assert fit.iou > 0.5
 
 
 def test_an_empty_silhouette_gives_no_overlap_rather_than_an_error(look_alikes, camera):
@@ -198,6 +217,9 @@ def test_fit_starts_are_distinct_poses():
     assert distinct_poses(poses, 2, 20.0) == [0, 2]
     assert distinct_poses(poses, 6, 1.0) == [0, 1, 2, 3, 4, 5]
     assert distinct_poses([poses[0], poses[0]], 2, 0.0) == [0, 1]
+    # Rounding can put the cosine of a rotation with itself a hair above 1.
+    for R in Rotation.random(50, random_state=1).as_matrix():
+        assert distinct_poses([make_transform(R, [0, 0, 0.5])] * 2, 2, 0.0) == [0, 1]
 
 
 def test_fitted_poses_are_in_the_mesh_frame(small_db, models, camera):
