@@ -16,6 +16,7 @@ from fd_active_recog.camera import CameraIntrinsics, intrinsics_for_fov  # noqa:
 from fd_active_recog.cli import cache_dir  # noqa: E402
 from fd_active_recog.database import BuildSettings, Database, build_database, load_database  # noqa: E402
 from fd_active_recog.models import ObjectModel, load_objects_config  # noqa: E402
+from fd_active_recog.refine import silhouette_iou  # noqa: E402
 from fd_active_recog.render import render_model_silhouette  # noqa: E402
 from fd_active_recog.scenes import SceneImage, SceneRenderer, random_pose  # noqa: E402
 from fd_active_recog.viewsphere import view_sphere_for_count  # noqa: E402
@@ -64,8 +65,8 @@ def in_plane_error_deg(R_est: np.ndarray, R_true: np.ndarray) -> float:
 
 
 def reprojection_iou(model: ObjectModel, T_cam_obj: np.ndarray, truth_mask: np.ndarray) -> float:
-    est = render_model_silhouette(model.vertices + model.centre, model.faces, T_cam_obj, CAMERA)
-    return float((est & truth_mask).sum() / max((est | truth_mask).sum(), 1))
+    return silhouette_iou(render_model_silhouette(model.vertices + model.centre, model.faces, T_cam_obj, CAMERA),
+                          truth_mask)
 
 
 def table(rows: list[dict], columns: list[str]) -> str:

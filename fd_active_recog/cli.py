@@ -14,7 +14,7 @@ import numpy as np
 
 from .camera import intrinsics_for_fov, load_camera_info
 from .contour import ContourResult, validate_image
-from .database import BuildSettings, Database, build_database, load_database
+from .database import BuildSettings, Database, build_database, load_database, model_from_manifest_entry
 from .errors import ConfigError, FdError, ImageError
 from .models import ObjectModel, load_mesh_model, load_objects_config
 from .recognizer import RecognizerParams, SingleViewRecognizer, ViewResult
@@ -243,8 +243,6 @@ def verification_models(db: Database, params: RecognizerParams) -> list[ObjectMo
     """The database's meshes for verifying ambiguous views, None for each one that cannot be
     rebuilt (with one warning): views whose leading objects lack a mesh are ranked by
     descriptor cost alone."""
-    from .database import model_from_manifest_entry
-
     if not params.verify.enabled:
         return None
     models: list[ObjectModel | None] = []

@@ -33,6 +33,11 @@ class ObservedView:
     T_world_cam: np.ndarray
 
 
+def silhouette_iou(a: np.ndarray, b: np.ndarray) -> float:
+    """Intersection over union of two binary masks (0 when both are empty)."""
+    return np.count_nonzero(a & b) / max(np.count_nonzero(a | b), 1)
+
+
 def mean_iou(
     vertices: np.ndarray, faces: np.ndarray, T_world_centred: np.ndarray, views: list[ObservedView],
     closed: bool = False,
@@ -42,9 +47,7 @@ def mean_iou(
     total = 0.0
     for v in views:
         T_cam = invert_transform(v.T_world_cam) @ T_world_centred
-        est = render_model_silhouette(vertices, faces, T_cam, v.camera, closed)
-        union = np.count_nonzero(est | v.mask)
-        total += np.count_nonzero(est & v.mask) / max(union, 1)
+        total += silhouette_iou(render_model_silhouette(vertices, faces, T_cam, v.camera, closed), v.mask)
     return total / max(len(views), 1)
 
 

@@ -29,7 +29,7 @@ from .camera import CameraIntrinsics
 from .errors import ConfigError
 from .geometry import make_transform
 from .models import ObjectModel
-from .refine import ObservedView, RefineParams, keep_distance, refine_pose
+from .refine import ObservedView, RefineParams, keep_distance, refine_pose, silhouette_iou
 from .render import render_model_silhouette
 
 
@@ -144,8 +144,7 @@ class MomentMatchedFit:
 
     def iou(self, T_cam_centred: np.ndarray) -> float:
         """Overlap of the silhouette at a pose with the observed one."""
-        est = self._silhouette(T_cam_centred).view(bool)
-        return np.count_nonzero(est & self.observed) / max(np.count_nonzero(est | self.observed), 1)
+        return silhouette_iou(self._silhouette(T_cam_centred), self.observed)
 
     def search(self, T_cam_centred: np.ndarray, rotation_step_deg: float, levels: int,
                max_renders: int) -> tuple[np.ndarray, float]:
