@@ -66,17 +66,23 @@ def _layout(k_index: np.ndarray, n: int) -> _Layout:
 
 
 def _correlation(Zh: np.ndarray, S: np.ndarray, layout: _Layout) -> tuple[np.ndarray, np.ndarray]:
-    """B = conj(S_r) Zh on the kept frequencies, and P_r(delta)^* Zh for every integer shift."""
-    B = np.conj(S) * Zh
+    """B = conj(S_r) Zh on the kept frequencies, and P_r(delta)^* Zh for every integer shift.
+
+    With the contiguous layout B is returned as the spectrum A (m, N) it was written into, zero
+    off the kept frequencies; `_correlation_at` reads it there.
+    """
     n = layout.n
     # Double precision: the parabola through the peak needs it to place an exact shift to 1e-6.
     A = np.zeros((len(S), n), dtype=np.complex128)
     if layout.contiguous:
-        # Two slice copies: numpy's fancy-index assignment into 2-D is an order of magnitude slower.
-        A[:, 1 : layout.K + 1] = B[:, : layout.K]
-        A[:, n - layout.K :] = B[:, layout.K :]
-    else:
-        A[:, layout.k_index] = B
+        # Written in place as two slices: numpy's fancy-index assignment into 2-D is an order of
+        # magnitude slower, and a separate B would be one more (m, 2K) product and copy.
+        K = layout.K
+        np.multiply(np.conj(S[:, :K]), Zh[:K], out=A[:, 1 : K + 1])
+        np.multiply(np.conj(S[:, K:]), Zh[K:], out=A[:, n - K :])
+        return A, np.fft.ifft(A, axis=1)
+    B = np.conj(S) * Zh
+    A[:, layout.k_index] = B
     return B, np.fft.ifft(A, axis=1)
 
 
@@ -101,7 +107,8 @@ def _peak(values: np.ndarray) -> np.ndarray:
 
 
 def _correlation_at(B: np.ndarray, layout: _Layout, delta: np.ndarray) -> np.ndarray:
-    """P_r(delta)^* Zh at fractional shifts, summed directly from B = conj(S_r) Zh."""
+    """P_r(delta)^* Zh at fractional shifts, summed directly from B = conj(S_r) Zh (as `_correlation`
+    returned it)."""
     # w^k by repeated multiplication: a running product is several times cheaper than exp per
     # term, and |w| = 1 makes w^-k the conjugate of w^k.
     w = np.exp(2j * np.pi * np.asarray(delta, dtype=np.float64) / layout.n)
@@ -109,6 +116,12 @@ def _correlation_at(B: np.ndarray, layout: _Layout, delta: np.ndarray) -> np.nda
     powers[:, 0] = 1.0
     powers[:, 1:] = w[:, None]
     np.cumprod(powers, axis=1, out=powers)
+    if layout.contiguous:
+        # Frequencies 1..K, then -K..-1: slices of the powers, no gathered copy.
+        K, n = layout.K, layout.n
+        positive = np.einsum("ij,ij->i", B[:, 1 : K + 1], powers[:, 1 : K + 1])
+        negative = np.einsum("ij,ij->i", B[:, n - K :], np.conj(powers[:, K:0:-1]))
+        return positive + negative
     terms = powers[:, layout.k_abs]
     np.conjugate(terms, out=terms, where=layout.negative)
     return np.einsum("ij,ij->i", B, terms)
@@ -125,9 +138,9 @@ def pose_search(
     q, f are evaluated there exactly. `S` is (m, 2K); `energy_S` (its rows' S^* S) and
     `energy_Z` (Zh^* Zh) may be passed when known. Returns arrays of shape (m,).
     """
-    S = np.atleast_2d(S).astype(np.complex128)
+    S = np.atleast_2d(S)
     if energy_S is None:
-        energy_S = np.sum(_power(S), axis=1)
+        energy_S = np.sum(_power(S.astype(np.complex128)), axis=1)
     if energy_Z is None:
         energy_Z = float(np.sum(_power(Zh)))
     layout = _layout(k_index, n)
