@@ -1,14 +1,19 @@
 """Silhouette rendering: an exact vectorised scan-line rasteriser, and shaded pyrender images.
 
 The rasteriser fills the union of all projected triangles (a pixel is set when its centre lies
-in at least one triangle), which is the object's silhouette whatever the mesh's winding or
-closedness. Coverage is counted with a per-row difference array, so overlapping triangles never
-cancel out the way an even-odd polygon fill does.
+in at least one triangle), whatever the mesh's winding or closedness. It never scans the
+triangles themselves. Turned to one orientation in the image, the triangles form a 2-chain
+whose winding number at a pixel is the number of triangles over it. That number is the winding
+number of the chain's boundary: the edges whose two sides do not cancel, which are the
+silhouette's outline and the folds of the surface. Those few edges are scan-converted with
+signed crossings into a per-row difference array. So the cost follows the outline rather than
+the face count, and overlapping triangles never cancel out the way an even-odd polygon fill does.
 """
 
 from __future__ import annotations
 
 import os
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,67 +24,112 @@ from .geometry import transform_points
 NEAR_PLANE = 1e-4
 
 
+@dataclass(frozen=True)
+class MeshEdges:
+    """The undirected edges of a triangle list, and how each triangle side runs along its edge."""
+
+    vertices: np.ndarray  # (E, 2) vertex indices, lower first
+    of_side: np.ndarray  # (F, 3) edge of side k (vertex k to vertex k+1) of each face
+    sense: np.ndarray  # (F, 3) +1 where that side runs from the lower vertex index to the higher
+
+    @classmethod
+    def of(cls, faces: np.ndarray) -> MeshEdges:
+        """Edge table of an (F, 3) face array."""
+        faces = np.asarray(faces, dtype=np.int64)
+        a, b = faces, np.roll(faces, -1, axis=1)
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        keys = lo * (int(faces.max(initial=0)) + 1) + hi
+        unique, first, inverse = np.unique(keys.ravel(), return_index=True, return_inverse=True)
+        edges = np.column_stack([lo.ravel()[first], hi.ravel()[first]])
+        return cls(edges, inverse.reshape(faces.shape), np.where(a < b, 1, -1))
+
+
+# Edge tables by the identity of the face array they were made from; a weak reference checks
+# that the array is still the one that was seen (ids are reused after garbage collection).
+_EDGE_TABLES: dict[int, tuple[weakref.ref, MeshEdges]] = {}
+
+
+def mesh_edges(faces: np.ndarray) -> MeshEdges:
+    """The edge table of a face array, built once per array (meshes are rendered many times)."""
+    entry = _EDGE_TABLES.get(id(faces))
+    if entry is not None and entry[0]() is faces:
+        return entry[1]
+    table = MeshEdges.of(faces)
+    try:
+        key = id(faces)
+        _EDGE_TABLES[key] = (weakref.ref(faces, lambda _, k=key: _EDGE_TABLES.pop(k, None)), table)
+    except TypeError:  # not weak-referenceable (a list): used once
+        pass
+    return table
+
+
 def rasterize_silhouette(
     vertices_cam: np.ndarray, faces: np.ndarray, camera: CameraIntrinsics, closed: bool = False
 ) -> np.ndarray:
     """Binary silhouette (H, W) uint8 of a mesh whose vertices are given in the optical frame.
 
     For a `closed` mesh (watertight, faces wound outward) only the faces turned to the camera
-    are drawn: every ray that meets such a mesh enters through one, so the silhouette is the
-    same at about half the cost.
+    count: every ray that meets such a mesh enters through one, so the silhouette is the same.
+    Faces with a vertex behind the near plane are left out.
     """
     H, W = camera.height, camera.width
-    tri_cam = vertices_cam[faces]  # (F, 3, 3)
-    keep = (tri_cam[:, :, 2] > NEAR_PLANE).all(axis=1)
-    if closed:
-        normal = np.cross(tri_cam[:, 1] - tri_cam[:, 0], tri_cam[:, 2] - tri_cam[:, 0])
-        keep &= np.einsum("ij,ij->i", normal, tri_cam[:, 0]) < 0
-    tri_cam = tri_cam[keep]
-    if len(tri_cam) == 0:
-        return np.zeros((H, W), np.uint8)
-    z = tri_cam[:, :, 2]
-    u = camera.fx * tri_cam[:, :, 0] / z + camera.cx
-    v = camera.fy * tri_cam[:, :, 1] / z + camera.cy
-    # Work inside the bounding box of the projection only: cost follows the object, not the image.
-    r0 = max(int(np.ceil(v.min())), 0)
-    r1 = min(int(np.floor(v.max())), H - 1)
-    c0 = max(int(np.ceil(u.min())), 0)
-    c1 = min(int(np.floor(u.max())), W - 1)
     mask = np.zeros((H, W), np.uint8)
+    faces = faces if isinstance(faces, np.ndarray) else np.asarray(faces, dtype=np.int64)
+    if len(faces) == 0:
+        return mask
+    edges = mesh_edges(faces)
+    z = vertices_cam[:, 2]
+    in_front = z > NEAR_PLANE
+    zs = np.where(in_front, z, 1.0)
+    u = camera.fx * vertices_cam[:, 0] / zs + camera.cx
+    v = camera.fy * vertices_cam[:, 1] / zs + camera.cy
+    # Orientation of each projected triangle: the sign of its signed area.
+    ua, ub, uc = u[faces].T
+    va, vb, vc = v[faces].T
+    area = (ub - ua) * (vc - va) - (uc - ua) * (vb - va)
+    if closed:
+        # A face turned to the camera winds counter-clockwise as the camera sees it, which is
+        # negative area with the image's y axis down; the faces turned away are dropped.
+        area = np.minimum(area, 0.0)
+    orientation = np.sign(area) * in_front[faces].all(axis=1)
+    # Every face turned to positive orientation: each side adds its sense along its edge, and
+    # the sides shared by two faces cancel.
+    weight = np.bincount(edges.of_side.ravel(), (edges.sense * orientation[:, None]).ravel(),
+                         minlength=len(edges.vertices))
+    live = np.nonzero(np.rint(weight))[0]
+    if len(live) == 0:
+        return mask
+    ends = edges.vertices[live]
+    w = np.rint(weight[live])
+    ue, ve = u[ends], v[ends]  # (L, 2): from the lower vertex index to the higher
+    r0 = max(int(np.ceil(ve.min())), 0)
+    r1 = min(int(np.floor(ve.max())), H - 1)
+    c0 = max(int(np.ceil(ue.min())), 0)
+    c1 = min(int(np.floor(ue.max())), W - 1)
     if r1 < r0 or c1 < c0:
         return mask
     bh, bw = r1 - r0 + 1, c1 - c0 + 1
-    v = v - r0
-    u = u - c0
-    row_lo = np.maximum(np.ceil(v.min(axis=1)), 0).astype(np.int64)
-    row_hi = np.minimum(np.floor(v.max(axis=1)), bh - 1).astype(np.int64)
-    rows_per_tri = np.maximum(row_hi - row_lo + 1, 0)
-    if rows_per_tri.sum() == 0:
+    y_lo, y_hi = ve.min(axis=1), ve.max(axis=1)
+    # Half-open in y (rows y_lo <= y < y_hi): an outline vertex shared by two edges is crossed once.
+    row_lo = np.maximum(np.ceil(y_lo) - r0, 0).astype(np.int64)
+    row_hi = np.minimum(np.ceil(y_hi) - r0, bh).astype(np.int64)  # exclusive
+    rows_per_edge = np.maximum(row_hi - row_lo, 0)
+    total = int(rows_per_edge.sum())
+    if total == 0:
         return mask
-    tri_idx = np.repeat(np.arange(len(u)), rows_per_tri)
-    starts = np.cumsum(rows_per_tri) - rows_per_tri
-    rows = row_lo[tri_idx] + (np.arange(len(tri_idx)) - starts[tri_idx])
-    y = rows.astype(np.float64)
-    tu, tv = u[tri_idx], v[tri_idx]
-    x_lo = np.full(len(y), np.inf)
-    x_hi = np.full(len(y), -np.inf)
-    for a, b in ((0, 1), (1, 2), (2, 0)):
-        ya, yb, xa, xb = tv[:, a], tv[:, b], tu[:, a], tu[:, b]
-        lo, hi = np.minimum(ya, yb), np.maximum(ya, yb)
-        crosses = (y >= lo) & (y <= hi) & (hi > lo)
-        t = np.where(crosses, (y - ya) / np.where(hi > lo, yb - ya, 1.0), 0.0)
-        x = xa + t * (xb - xa)
-        x_lo = np.where(crosses, np.minimum(x_lo, x), x_lo)
-        x_hi = np.where(crosses, np.maximum(x_hi, x), x_hi)
-    col_lo = np.maximum(np.ceil(x_lo), 0)
-    col_hi = np.minimum(np.floor(x_hi), bw - 1)
-    keep = np.isfinite(x_lo) & (col_lo <= col_hi)
-    rows, col_lo, col_hi = rows[keep], col_lo[keep].astype(np.int64), col_hi[keep].astype(np.int64)
+    edge_idx = np.repeat(np.arange(len(live)), rows_per_edge)
+    starts = np.cumsum(rows_per_edge) - rows_per_edge
+    rows = row_lo[edge_idx] + (np.arange(total) - starts[edge_idx])
+    ua_, ub_ = ue[edge_idx, 0] - c0, ue[edge_idx, 1] - c0
+    va_, vb_ = ve[edge_idx, 0] - r0, ve[edge_idx, 1] - r0
+    x = ua_ + (rows - va_) * (ub_ - ua_) / (vb_ - va_)
+    # A crossing counts for the pixel centres at or to the right of it, signed by the edge's
+    # direction in y; the cumulative sum along a row is then the winding number.
+    col = np.clip(np.ceil(x), 0, bw).astype(np.int64)
     stride = bw + 1
-    diff = np.bincount(rows * stride + col_lo, minlength=bh * stride)
-    diff -= np.bincount(rows * stride + col_hi + 1, minlength=bh * stride)
+    diff = np.bincount(rows * stride + col, w[edge_idx] * np.sign(vb_ - va_), minlength=bh * stride)
     coverage = np.cumsum(diff.reshape(bh, stride)[:, :bw], axis=1)
-    mask[r0 : r1 + 1, c0 : c1 + 1] = coverage > 0
+    mask[r0 : r1 + 1, c0 : c1 + 1] = np.abs(coverage) > 0.5
     return mask
 
 

@@ -78,3 +78,52 @@ def test_front_faces_of_a_closed_mesh_give_the_whole_silhouette(models, camera, 
     faces = cup.faces[np.abs(cup.vertices[cup.faces].mean(axis=1)[:, 2] + 0.05) > 1e-9]  # no face at z = -0.05
     culled = render_model_silhouette(cup.vertices, faces, T, camera, closed=True)
     assert culled.sum() < render_model_silhouette(cup.vertices, faces, T, camera).sum()
+
+
+def _covered_centres(u: np.ndarray, v: np.ndarray, triangles: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Reference fill: pixel centres inside at least one projected triangle, tested one by one."""
+    px, py = np.meshgrid(np.arange(width, dtype=float), np.arange(height, dtype=float))
+    covered = np.zeros((height, width), bool)
+    for a, b, c in triangles:
+        if (u[b] - u[a]) * (v[c] - v[a]) == (u[c] - u[a]) * (v[b] - v[a]):
+            continue  # no area: covers no centre (off a measure-zero line)
+        d = [(u[j] - u[i]) * (py - v[i]) - (v[j] - v[i]) * (px - u[i]) for i, j in ((a, b), (b, c), (c, a))]
+        covered |= ((d[0] >= 0) & (d[1] >= 0) & (d[2] >= 0)) | ((d[0] <= 0) & (d[1] <= 0) & (d[2] <= 0))
+    return covered
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_rasteriser_fills_the_union_of_any_triangle_soup(seed):
+    # Triangles over a small pool of shared vertices, wound either way, overlapping, some
+    # degenerate and some running off the image: the outline-only scan must still cover
+    # exactly the pixel centres that some triangle covers.
+    from fd_active_recog.camera import CameraIntrinsics
+
+    rng = np.random.default_rng(seed)
+    camera = CameraIntrinsics(80, 60, 70.0, 70.0, 39.5, 29.5)
+    pool = np.column_stack([rng.uniform(-0.7, 0.7, 12), rng.uniform(-0.55, 0.55, 12), rng.uniform(0.8, 1.5, 12)])
+    faces = rng.integers(0, len(pool), size=(int(rng.integers(1, 25)), 3))
+    faces[0] = [0, 0, 1]  # a degenerate face
+    mask = rasterize_silhouette(pool, faces, camera)
+    u = camera.fx * pool[:, 0] / pool[:, 2] + camera.cx
+    v = camera.fy * pool[:, 1] / pool[:, 2] + camera.cy
+    expected = _covered_centres(u, v, faces, camera.width, camera.height)
+    assert np.array_equal(mask.astype(bool), expected)
+
+
+def test_edge_tables_follow_the_face_array_not_its_address(camera):
+    from fd_active_recog.render import mesh_edges
+
+    box = build_model("box", make_primitive("cube", size=0.1), "box")
+    assert mesh_edges(box.faces) is mesh_edges(box.faces)
+    T = make_transform(random_rotation(np.random.default_rng(0)), [0, 0, 0.5])
+    vertices_cam = box.vertices @ T[:3, :3].T + T[:3, 3]
+    u = camera.fx * vertices_cam[:, 0] / vertices_cam[:, 2] + camera.cx
+    v = camera.fy * vertices_cam[:, 1] / vertices_cam[:, 2] + camera.cy
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        # Fresh face arrays, freed at once, so that later ones may get an earlier one's address:
+        # each must still be drawn from its own edges.
+        faces = box.faces[rng.permutation(len(box.faces))[: rng.integers(1, len(box.faces))]].copy()
+        expected = _covered_centres(u, v, faces, camera.width, camera.height)
+        assert np.array_equal(rasterize_silhouette(vertices_cam, faces, camera).astype(bool), expected)
