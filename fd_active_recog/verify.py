@@ -101,9 +101,13 @@ def touches_border(mask: np.ndarray) -> bool:
 
 def silhouette_moments(mask: np.ndarray) -> tuple[float, np.ndarray]:
     """Area (pixels) and centroid (u, v) of a binary mask."""
-    m = cv2.moments(mask.view(np.uint8) if mask.dtype == bool else mask, binaryImage=True)
+    mask = mask.view(np.uint8) if mask.dtype == bool else mask
+    # Moments of the bounding box alone: OpenCV's moments cost ten times its bounding box over a
+    # whole frame, and verification takes them of every trial silhouette.
+    x, y, w, h = cv2.boundingRect(mask)
+    m = cv2.moments(mask[y : y + h, x : x + w], binaryImage=True)
     area = float(m["m00"])
-    return area, np.array([m["m10"], m["m01"]]) / max(area, 1.0)
+    return area, np.array([m["m10"] + x * area, m["m01"] + y * area]) / max(area, 1.0)
 
 
 class MomentMatchedFit:

@@ -3,6 +3,7 @@ out of the way when they are not needed or not possible."""
 
 import json
 
+import cv2
 import numpy as np
 import pytest
 import trimesh
@@ -392,3 +393,18 @@ def test_cli_verifies_by_default_and_warns_when_meshes_are_gone(tmp_path, capsys
     lines, err = run()
     assert "warning" in err and "without verification" in err and err.count("\n") == 1
     assert not any(line["verified"] for line in lines) and len(lines) == len(images)
+
+
+def test_silhouette_moments_are_the_whole_frames():
+    # Taken inside the bounding box for speed: they must equal OpenCV's over the whole frame.
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        mask = np.zeros((120, 160), np.uint8)
+        r, c = rng.integers(0, 100), rng.integers(0, 140)
+        mask[r : r + rng.integers(1, 30), c : c + rng.integers(1, 30)] = 1
+        mask[rng.integers(0, 120, 10), rng.integers(0, 160, 10)] = 1
+        m = cv2.moments(mask, binaryImage=True)
+        area, centroid = silhouette_moments(mask.astype(bool))
+        assert area == m["m00"]
+        assert np.allclose(centroid, [m["m10"] / area, m["m01"] / area])
+    assert silhouette_moments(np.zeros((8, 8), np.uint8))[0] == 0
