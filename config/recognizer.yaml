@@ -12,7 +12,8 @@ recognizer:
     border_margin_px: 1
   use_clusters: true      # discrimination by k-means clusters (criteria 1 and 2)
   epsilon: 0.02           # criterion 2 margin in the 3-modulus space
-  identify_ratio: 3.0     # candidates: J <= identify_ratio * J_best + identify_floor
+  identify_ratio: 3.0     # candidates: J <= identify_ratio * J_best + identify_floor (with --distance,
+                          # J plus the size penalty below, on both sides)
   identify_floor: 0.002
   max_pose_candidates: 48
   views_per_object: 8     # at most this many views of one object enter the pose step

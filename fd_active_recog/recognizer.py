@@ -305,17 +305,23 @@ class SingleViewRecognizer:
         timer.lap("discrimination")
 
         J, lam_norm = identify(moduli, [db.unit_moduli[a:b] for a, b in spans])
+        rank_by = J
         if distance is not None:
-            # Size check on the moduli's lambda (7) before any pose work.
+            # Size check on the moduli's lambda (7) before any pose work, and the same size
+            # penalty as the pose stage's in the ranking: ranked by shape alone, views of the
+            # wrong size (a short prism seen closer) can fill the pose step and leave the true
+            # object out.
             lam_r = lam_norm / np.sqrt(db.energy[rows])
-            plausible = np.abs(np.log(lam_r * distance / self.distance[db.view_object[rows]])) <= p.size_tolerance
+            log_size = np.log(lam_r * distance / self.distance[db.view_object[rows]])
+            plausible = np.abs(log_size) <= p.size_tolerance
             rows, J = rows[plausible], J[plausible]
+            rank_by = J + p.size_weight * log_size[plausible] ** 2
             if len(rows) == 0:
                 timer.lap("identification")
                 return ViewResult([], {}, False, timer.done(), scene=scene, error="no object of a plausible size")
-        limit = p.identify_ratio * J.min() + p.identify_floor
-        pick = np.nonzero(J <= limit)[0]
-        pick = pick[np.argsort(J[pick])]
+        limit = p.identify_ratio * rank_by.min() + p.identify_floor
+        pick = np.nonzero(rank_by <= limit)[0]
+        pick = pick[np.argsort(rank_by[pick])]
         pick = self._diverse(pick, db.view_object[rows[pick]])
         cand_rows, cand_J = rows[pick], J[pick]
         timer.lap("identification")

@@ -85,6 +85,21 @@ def test_size_cue_separates_objects_that_differ_only_in_size(camera):
             assert len(result.objects) == 1
 
 
+def test_size_cue_ranks_the_identification_candidates(camera):
+    # Two cubes 20 % apart in size, both plausible at the known distance. Their silhouettes are
+    # the same shape, so ranked by shape alone the one candidate the pose step may take is a
+    # coin toss between them; ranked with the size penalty it is the cube of the right size.
+    cubes = [build_model(f"cube_{s}", make_primitive("cube", size=s / 100), "p") for s in (10, 12)]
+    db = build_database(cubes, view_sphere_for_count(80), BuildSettings(chi=0.5, clusters=5), progress=False)
+    rec = SingleViewRecognizer(db, RecognizerParams(max_pose_candidates=1, views_per_object=1))
+    rng = np.random.default_rng(5)
+    renderer = SceneRenderer(camera)
+    for cube in cubes * 4:
+        T = random_pose(rng, camera)
+        result = rec.recognize(renderer.render(cube, T, rng).image, camera, distance=float(np.linalg.norm(T[:3, 3])))
+        assert result.objects == [cube.name]
+
+
 def test_no_object_and_too_small(small_db, camera):
     rec = SingleViewRecognizer(small_db)
     empty = np.full((480, 640, 3), 60, np.uint8)
