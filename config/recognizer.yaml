@@ -32,7 +32,7 @@ recognizer:
     objects: 5            # leading objects that get a coarse fit
     starts_per_object: 4  # distinct candidate poses tried as starting points ...
     distinct_deg: 20.0    # ... at least this far apart in rotation ...
-    fits_per_object: 1    # ... of which the best-overlapping start coarse fits
+    fits_per_object: 4    # ... of which this many, the best-overlapping first, start coarse fits
     finalists: 2          # objects carried on to the fine steps
     rotation_step_deg: 8.0  # coarse fits: rotation only, the translation matched to the silhouette's moments
     translation_step: 0.05  # fraction of the object's bounding radius, halved per level (fine steps)

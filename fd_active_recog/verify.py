@@ -43,7 +43,10 @@ class VerifyParams:
     cost_ratio: float = 2.5
     objects: int = 5  # leading objects of the candidate set that get a coarse fit
     starts_per_object: int = 4  # of each object's leading distinct candidate poses ...
-    fits_per_object: int = 1  # ... the best-overlapping ones start coarse fits; the best fit counts
+    # ... the best-overlapping ones start coarse fits, and the best fit counts. All of them by
+    # default: a start's overlap says little about where its fit ends (two starts at IoU 0.913
+    # and 0.916 ended at 0.993 and 0.929).
+    fits_per_object: int = 4
     finalists: int = 2  # objects whose coarse fits are carried on to the fine steps
     rotation_step_deg: float = 8.0  # first step; each level halves it
     # First translation step of a 6-DoF search that starts at the coarse level, as a fraction of

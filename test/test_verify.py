@@ -255,6 +255,28 @@ def test_the_fit_starts_from_the_best_overlapping_candidate_and_says_so(look_ali
     assert fit.start == 2 and fit.iou > 0.99
 
 
+def test_every_distinct_start_is_fitted_not_only_the_best_overlapping(camera):
+    # A plate with a tab on one corner. Its flipped twin (turned over about the long axis, the
+    # tab on the wrong side) overlaps the silhouette better than a start 40 degrees off, but
+    # only the latter's fit can reach the true pose.
+    plate = trimesh.creation.box([0.16, 0.08, 0.012])
+    tab = trimesh.creation.box([0.025, 0.02, 0.012])
+    tab.apply_translation([0.06, 0.05, 0])
+    m = build_model("plate", trimesh.util.concatenate([plate, tab]), "p")
+    T_true = make_transform(Rotation.from_euler("xyz", [0.2, -0.15, 0.3]).as_matrix(), [0.01, 0.0, 0.45])
+    own = make_transform(np.eye(3), -m.centre)
+    observed = render_model_silhouette(m.vertices, m.faces, T_true, camera) > 0
+    twin = T_true[:3, :3] @ Rotation.from_euler("x", 180, degrees=True).as_matrix()
+    near = Rotation.from_rotvec(np.radians(40.0) * np.array([0.6, 0.8, 0.0])).as_matrix() @ T_true[:3, :3]
+    poses = [make_transform(R, T_true[:3, 3]) @ own for R in (twin, near)]
+    fit = MomentMatchedFit(m, observed, camera)
+    assert fit.iou(fit.matched(poses[0] @ np.linalg.inv(own))) > fit.iou(fit.matched(poses[1] @ np.linalg.inv(own)))
+    best = fit_objects([(0, poses)], observed, camera, [m])[0]
+    assert best.start == 1 and best.iou > 0.97
+    only_best_start = fit_objects([(0, poses)], observed, camera, [m], params=VerifyParams(fits_per_object=1))[0]
+    assert only_best_start.start == 0 and only_best_start.iou < best.iou - 0.03
+
+
 def test_stray_blobs_do_not_count_against_the_fit(look_alikes, camera):
     objects, db = look_alikes
     rec = SingleViewRecognizer(db, RecognizerParams(verify=VerifyParams(cost_ratio=1e9)), objects)
