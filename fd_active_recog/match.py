@@ -139,6 +139,7 @@ def pose_search(
     `energy_Z` (Zh^* Zh) may be passed when known. Returns arrays of shape (m,).
     """
     S = np.atleast_2d(S)
+    Zh = np.asarray(Zh, dtype=np.complex128)  # the products are taken in double precision
     if energy_S is None:
         energy_S = np.sum(_power(S.astype(np.complex128)), axis=1)
     if energy_Z is None:

@@ -22,6 +22,7 @@ from .camera import CameraIntrinsics
 from .geometry import transform_points
 
 NEAR_PLANE = 1e-4
+SLIVER_AREA_PX2 = 1e-6
 
 
 @dataclass(frozen=True)
@@ -44,22 +45,21 @@ class MeshEdges:
         return cls(edges, inverse.reshape(faces.shape), np.where(a < b, 1, -1))
 
 
-# Edge tables by the identity of the face array they were made from; a weak reference checks
-# that the array is still the one that was seen (ids are reused after garbage collection).
-_EDGE_TABLES: dict[int, tuple[weakref.ref, MeshEdges]] = {}
+# Edge tables by the identity of the face array they were made from. A weak reference checks
+# that the array is still the one that was seen (ids are reused after garbage collection), and
+# a copy of its contents that it was not edited in place since (a comparison costs 1-3 % of
+# a render).
+_EDGE_TABLES: dict[int, tuple[weakref.ref, np.ndarray, MeshEdges]] = {}
 
 
 def mesh_edges(faces: np.ndarray) -> MeshEdges:
     """The edge table of a face array, built once per array (meshes are rendered many times)."""
-    entry = _EDGE_TABLES.get(id(faces))
-    if entry is not None and entry[0]() is faces:
-        return entry[1]
+    key = id(faces)
+    entry = _EDGE_TABLES.get(key)
+    if entry is not None and entry[0]() is faces and np.array_equal(entry[1], faces):
+        return entry[2]
     table = MeshEdges.of(faces)
-    try:
-        key = id(faces)
-        _EDGE_TABLES[key] = (weakref.ref(faces, lambda _, k=key: _EDGE_TABLES.pop(k, None)), table)
-    except TypeError:  # not weak-referenceable (a list): used once
-        pass
+    _EDGE_TABLES[key] = (weakref.ref(faces, lambda _, k=key: _EDGE_TABLES.pop(k, None)), faces.copy(), table)
     return table
 
 
@@ -70,7 +70,9 @@ def rasterize_silhouette(
 
     For a `closed` mesh (watertight, faces wound outward) only the faces turned to the camera
     count: every ray that meets such a mesh enters through one, so the silhouette is the same.
-    Faces with a vertex behind the near plane are left out.
+    Faces with a vertex behind the near plane are left out. A pixel centre exactly on the
+    outline counts on its left and top edges, not on its right and bottom ones, so a square
+    from pixel 2.0 to 5.0 covers the 3 x 3 centres 2, 3 and 4.
     """
     H, W = camera.height, camera.width
     mask = np.zeros((H, W), np.uint8)
@@ -87,6 +89,9 @@ def rasterize_silhouette(
     ua, ub, uc = u[faces].T
     va, vb, vc = v[faces].T
     area = (ub - ua) * (vc - va) - (uc - ua) * (vb - va)
+    # Slivers whose area is at the level of rounding could get the wrong sign and cancel a real
+    # face's coverage; leaving them out of the chain is exact up to pixel centres on a line.
+    area[np.abs(area) < SLIVER_AREA_PX2] = 0.0
     if closed:
         # A face turned to the camera winds counter-clockwise as the camera sees it, which is
         # negative area with the image's y axis down; the faces turned away are dropped.

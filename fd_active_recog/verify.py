@@ -104,7 +104,10 @@ def touches_border(mask: np.ndarray) -> bool:
 
 def silhouette_moments(mask: np.ndarray) -> tuple[float, np.ndarray]:
     """Area (pixels) and centroid (u, v) of a binary mask."""
-    mask = mask.view(np.uint8) if mask.dtype == bool else mask
+    if mask.dtype == bool:
+        mask = mask.view(np.uint8)
+    elif mask.dtype != np.uint8:
+        mask = (mask != 0).astype(np.uint8)  # boundingRect takes 8-bit images only
     # Moments of the bounding box alone: OpenCV's moments cost ten times its bounding box over a
     # whole frame, and verification takes them of every trial silhouette.
     x, y, w, h = cv2.boundingRect(mask)

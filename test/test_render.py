@@ -34,12 +34,16 @@ def test_overlapping_triangles_leave_no_holes(camera):
     assert xs.max() - xs.min() + 1 == pytest.approx(2 * half, abs=1.0)
 
 
+def _pixel_points(camera, points_px: np.ndarray, z: float = 1.0) -> np.ndarray:
+    """Points in the optical frame at depth z that project to the given pixel coordinates."""
+    x = (points_px[:, 0] - camera.cx) * z / camera.fx
+    y = (points_px[:, 1] - camera.cy) * z / camera.fy
+    return np.column_stack([x, y, np.full(len(points_px), z)])
+
+
 def test_pixel_centre_rule_is_exact(camera):
     # One triangle covering pixel centres (u, v) with u + v <= 20 from (0, 0).
-    fx, fy = camera.fx, camera.fy
-    z = 1.0
-    pts = np.array([[0, 0], [20.5, 0], [0, 20.5]], float)
-    verts = np.column_stack([(pts[:, 0] - camera.cx) * z / fx, (pts[:, 1] - camera.cy) * z / fy, np.full(3, z)])
+    verts = _pixel_points(camera, np.array([[0, 0], [20.5, 0], [0, 20.5]], float))
     mask = rasterize_silhouette(verts, np.array([[0, 1, 2]]), camera)
     u, v = np.meshgrid(np.arange(camera.width), np.arange(camera.height))
     expected = (u + v <= 20.5) & (u >= 0) & (v >= 0)
@@ -81,7 +85,8 @@ def test_front_faces_of_a_closed_mesh_give_the_whole_silhouette(models, camera, 
 
 
 def _covered_centres(u: np.ndarray, v: np.ndarray, triangles: np.ndarray, width: int, height: int) -> np.ndarray:
-    """Reference fill: pixel centres inside at least one projected triangle, tested one by one."""
+    """Reference fill: pixel centres inside at least one projected triangle, tested one by one
+    (centres exactly on an edge count, which random vertices never produce)."""
     px, py = np.meshgrid(np.arange(width, dtype=float), np.arange(height, dtype=float))
     covered = np.zeros((height, width), bool)
     for a, b, c in triangles:
@@ -127,3 +132,36 @@ def test_edge_tables_follow_the_face_array_not_its_address(camera):
         faces = box.faces[rng.permutation(len(box.faces))[: rng.integers(1, len(box.faces))]].copy()
         expected = _covered_centres(u, v, faces, camera.width, camera.height)
         assert np.array_equal(rasterize_silhouette(vertices_cam, faces, camera).astype(bool), expected)
+
+
+def test_centres_on_the_outline_count_on_its_left_and_top_edges_only():
+    # A square from pixel 2.0 to 5.0 (its edges through pixel centres): 3 x 3 centres, as many
+    # as its area, so a face-on box at a whole-numbered principal point keeps its size.
+    from fd_active_recog.camera import CameraIntrinsics
+
+    camera = CameraIntrinsics(10, 10, 500.0, 500.0, 4.0, 4.0)
+    square = _pixel_points(camera, np.array([[2.0, 2.0], [5.0, 2.0], [5.0, 5.0], [2.0, 5.0]]))
+    mask = rasterize_silhouette(square, np.array([[0, 1, 2], [0, 2, 3]]), camera)
+    assert np.array_equal(np.argwhere(mask), [[r, c] for r in (2, 3, 4) for c in (2, 3, 4)])
+
+
+def test_a_sliver_at_the_level_of_rounding_leaves_no_hole():
+    # A sliver about 1e-13 px wide across a pixel centre, over a large triangle: with the sign
+    # of its area lost to rounding it would subtract one layer where the large triangle adds one.
+    from fd_active_recog.camera import CameraIntrinsics
+
+    camera = CameraIntrinsics(40, 40, 1.0, 1.0, 0.0, 0.0)
+    points = np.array([[-5.0, -5.0], [100.0, -5.0], [-5.0, 100.0], [9.918251107644455, 16.429109084284285],
+                       [19.143390893077104, 19.696594538220477], [28.368530678509757, 22.96407999215667]])
+    mask = rasterize_silhouette(np.column_stack([points, np.ones(6)]), np.array([[0, 1, 2], [3, 4, 5]]), camera)
+    assert mask.all()
+
+
+def test_a_face_array_edited_in_place_gets_a_new_edge_table(camera):
+    box = build_model("box", make_primitive("cube", size=0.1), "box")
+    T = make_transform(random_rotation(np.random.default_rng(2)), [0, 0, 0.5])
+    faces = box.faces.copy()
+    render_model_silhouette(box.vertices, faces, T, camera)
+    faces[: len(faces) // 2] = faces[0]  # same array, other triangles
+    fresh = render_model_silhouette(box.vertices, faces.copy(), T, camera)
+    assert np.array_equal(render_model_silhouette(box.vertices, faces, T, camera), fresh)

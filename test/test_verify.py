@@ -430,3 +430,5 @@ def test_silhouette_moments_are_the_whole_frames():
         assert area == m["m00"]
         assert np.allclose(centroid, [m["m10"] / area, m["m01"] / area])
     assert silhouette_moments(np.zeros((8, 8), np.uint8))[0] == 0
+    for dtype in (np.float32, np.int32, np.int64):  # any nonzero value is the silhouette
+        assert silhouette_moments((mask * 7).astype(dtype))[0] == silhouette_moments(mask)[0]
