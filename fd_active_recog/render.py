@@ -40,7 +40,7 @@ class MeshEdges:
         a, b = faces, np.roll(faces, -1, axis=1)
         lo, hi = np.minimum(a, b), np.maximum(a, b)
         keys = lo * (int(faces.max(initial=0)) + 1) + hi
-        unique, first, inverse = np.unique(keys.ravel(), return_index=True, return_inverse=True)
+        _, first, inverse = np.unique(keys.ravel(), return_index=True, return_inverse=True)
         edges = np.column_stack([lo.ravel()[first], hi.ravel()[first]])
         return cls(edges, inverse.reshape(faces.shape), np.where(a < b, 1, -1))
 
