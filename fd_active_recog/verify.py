@@ -18,7 +18,6 @@ moments of its visible part only, so it gets the 6-DoF search from the start ins
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
 
 import cv2
@@ -116,6 +115,16 @@ def silhouette_moments(mask: np.ndarray) -> tuple[float, np.ndarray]:
     return area, np.array([m["m10"] + x * area, m["m01"] + y * area]) / max(area, 1.0)
 
 
+# Trial rotations of the coarse search, about camera axes: the three axes both ways, and the two
+# diagonals of the image plane both ways. Along the axes alone the search stalled where the
+# silhouette improves only under a tilt about a diagonal (a flat bar lying across the image, the
+# toy cylinder of two bench misses): each axis move alone also turns the outline in the image.
+_DIAGONAL = np.sqrt(0.5)
+ROTATION_MOVES = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1],
+                           [_DIAGONAL, _DIAGONAL, 0], [-_DIAGONAL, -_DIAGONAL, 0],
+                           [_DIAGONAL, -_DIAGONAL, 0], [-_DIAGONAL, _DIAGONAL, 0]])
+
+
 class MomentMatchedFit:
     """Rotation search of one mesh against one observed silhouette, the translation slaved to the
     silhouette's area and centroid (or its centroid alone at a known distance)."""
@@ -169,10 +178,10 @@ class MomentMatchedFit:
             improved = True
             while improved:
                 improved = False
-                for axis, sign in itertools.product(range(3), (1.0, -1.0)):
+                for direction in ROTATION_MOVES:
                     if self.renders + 2 > max_renders:  # a trial renders twice
                         return best_T, best
-                    R = Rotation.from_rotvec(sign * step * np.eye(3)[axis]).as_matrix() @ best_T[:3, :3]
+                    R = Rotation.from_rotvec(step * direction).as_matrix() @ best_T[:3, :3]
                     T = self.matched(make_transform(R, best_T[:3, 3]))
                     score = self.iou(T)
                     if score > best + 1e-6:

@@ -211,6 +211,30 @@ def test_the_rotation_search_gets_out_of_the_tilt_and_depth_valley(camera):
     assert np.degrees(Rotation.from_matrix(T[:3, :3] @ T_true[:3, :3].T).magnitude()) < 3.0
 
 
+def test_the_rotation_search_moves_about_the_image_diagonals(camera, monkeypatch):
+    # A flat bar lying across the image, tilted 16 degrees about an in-image diagonal: each move
+    # about a camera axis also turns its outline in the image, and the search stalls short of the
+    # tilt that a move about the diagonal undoes.
+    from fd_active_recog import verify
+
+    bar = build_model("bar", make_primitive("box", extents=[0.02, 0.05, 0.2]), "p")
+    R_true = Rotation.from_euler("zyx", [45, 80, 0], degrees=True).as_matrix()
+    T_true = make_transform(R_true, [0.02, -0.01, 0.5])
+    observed = render_model_silhouette(bar.vertices, bar.faces, T_true, camera) > 0
+    tilted = Rotation.from_rotvec(np.radians(16.0) * np.array([1.0, 1.0, 0.0]) / np.sqrt(2)).as_matrix() @ R_true
+
+    def fit() -> tuple[float, float]:
+        search = MomentMatchedFit(bar, observed, camera)
+        T, iou = search.search(search.matched(make_transform(tilted, T_true[:3, 3])), 8.0, 3, 150)
+        return iou, np.degrees(Rotation.from_matrix(T[:3, :3] @ R_true.T).magnitude())
+
+    iou, angle = fit()
+    assert iou > 0.985 and angle < 5.0
+    monkeypatch.setattr(verify, "ROTATION_MOVES", verify.ROTATION_MOVES[:6])
+    iou_axes, _ = fit()
+    assert iou_axes < iou - 0.005
+
+
 def test_fit_starts_are_distinct_poses():
     R = [Rotation.from_euler("z", a, degrees=True).as_matrix() for a in (0, 5, 30, 32, 90, 180)]
     poses = [make_transform(r, [0, 0, 0.5]) for r in R]
