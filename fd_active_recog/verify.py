@@ -18,7 +18,9 @@ moments of its visible part only, so it gets the 6-DoF search from the start ins
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cache
 
 import cv2
 import numpy as np
@@ -125,6 +127,14 @@ ROTATION_MOVES = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 
                            [_DIAGONAL, -_DIAGONAL, 0], [-_DIAGONAL, _DIAGONAL, 0]])
 
 
+# Two starts are one start when their silhouettes agree here and after a quarter turn about the
+# camera's x and y axes: a pose and its symmetric copy (the toy cylinder turned 180 degrees about
+# its axis) cast the same silhouette from every side, a depth-reversed twin only from this one.
+# Without this, four symmetric copies of one wrong pose took every start of a bench miss.
+PROBE_TURNS = np.stack([np.eye(3), *Rotation.from_rotvec([[np.pi / 2, 0, 0], [0, np.pi / 2, 0]]).as_matrix()])
+SAME_START_IOU = 0.99
+
+
 class MomentMatchedFit:
     """Rotation search of one mesh against one observed silhouette, the translation slaved to the
     silhouette's area and centroid (or its centroid alone at a known distance)."""
@@ -161,6 +171,11 @@ class MomentMatchedFit:
         depth = self.distance if self.distance is not None else np.linalg.norm(t) * np.sqrt(area / self.area)
         return make_transform(T_cam_centred[:3, :3], ray * (depth / np.linalg.norm(ray)))
 
+    def probe_silhouettes(self, T_cam_centred: np.ndarray) -> list[np.ndarray]:
+        """Silhouettes of a pose as seen here and turned by each of PROBE_TURNS about its centre."""
+        R, t = T_cam_centred[:3, :3], T_cam_centred[:3, 3]
+        return [self._silhouette(make_transform(P @ R, t)) for P in PROBE_TURNS]
+
     def iou(self, T_cam_centred: np.ndarray) -> float:
         """Overlap of the silhouette at a pose with the observed one."""
         return silhouette_iou(self._silhouette(T_cam_centred), self.observed)
@@ -190,19 +205,37 @@ class MomentMatchedFit:
         return best_T, best
 
 
-def distinct_poses(poses: list[np.ndarray], count: int, min_angle_deg: float) -> list[int]:
+def distinct_poses(poses: list[np.ndarray], count: int, min_angle_deg: float,
+                   same: Callable[[int, int], bool] | None = None) -> list[int]:
     """Indices of up to `count` poses, best first, each at least `min_angle_deg` in rotation from
-    those before it. The leading candidates of an object are often one pose seen from neighbouring
-    views, while a single silhouette also fits its depth-reversed twin (tilted towards the camera
-    instead of away), and only distinct starts reach both."""
+    those before it, and not `same(earlier, later)` as any of them. The leading candidates of an
+    object are often one pose seen from neighbouring views, while a single silhouette also fits
+    its depth-reversed twin (tilted towards the camera instead of away), and only distinct starts
+    reach both."""
     picked: list[int] = []
     cos_limit = np.cos(np.radians(min_angle_deg))
     for k, T in enumerate(poses):
-        if all(min((np.trace(poses[j][:3, :3].T @ T[:3, :3]) - 1.0) / 2.0, 1.0) <= cos_limit for j in picked):
+        if all(min((np.trace(poses[j][:3, :3].T @ T[:3, :3]) - 1.0) / 2.0, 1.0) <= cos_limit
+               and not (same and same(j, k)) for j in picked):
             picked.append(k)
             if len(picked) == count:
                 break
     return picked
+
+
+def distinct_starts(search: MomentMatchedFit, poses: list[np.ndarray],
+                    params: VerifyParams) -> tuple[list[int], list[np.ndarray]]:
+    """Which of an object's candidate poses T_cam_obj start fits, and those starts (centred frame),
+    moved onto the observed moments, where the fit will hold them."""
+    shift = make_transform(np.eye(3), search.model.centre)
+    start = cache(lambda k: search.matched(poses[k] @ shift))
+    probes = cache(lambda k: search.probe_silhouettes(start(k)))
+
+    def same(a: int, b: int) -> bool:
+        return all(silhouette_iou(x, y) >= SAME_START_IOU for x, y in zip(probes(a), probes(b), strict=True))
+
+    picked = distinct_poses(poses, params.starts_per_object, params.distinct_deg, same)
+    return picked, [start(k) for k in picked]
 
 
 def fit_objects(
@@ -238,9 +271,7 @@ def fit_objects(
     for index, poses in candidates[: params.objects]:
         m = models[index]
         search = MomentMatchedFit(m, views[0].mask, camera, distance, cut)
-        # Starts are judged where the fit will hold them: moved onto the observed moments.
-        picked = distinct_poses(poses, params.starts_per_object, params.distinct_deg)
-        starts = [search.matched(poses[k] @ make_transform(np.eye(3), m.centre)) for k in picked]
+        picked, starts = distinct_starts(search, poses, params)
         overlap = [search.iou(T) for T in starts]
         tries = []
         for k in np.argsort(overlap)[::-1][: params.fits_per_object]:

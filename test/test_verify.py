@@ -25,6 +25,7 @@ from fd_active_recog.verify import (
     MomentMatchedFit,
     VerifyParams,
     distinct_poses,
+    distinct_starts,
     fit_objects,
     silhouette_moments,
     undistorted_mask,
@@ -245,6 +246,33 @@ def test_fit_starts_are_distinct_poses():
     # Rounding can put the cosine of a rotation with itself a hair above 1.
     for R in Rotation.random(50, random_state=1).as_matrix():
         assert distinct_poses([make_transform(R, [0, 0, 0.5])] * 2, 2, 0.0) == [0, 1]
+
+
+def test_symmetric_copies_of_one_pose_are_one_start(camera, monkeypatch):
+    # A brick (three different sides) is the same brick turned 180 degrees about any of its axes.
+    # Its candidates lead with four such copies of a wrong pose, then the near-true pose: with
+    # two starts, the copies must count as one, or the true pose is never fitted.
+    from fd_active_recog import verify
+
+    brick = build_model("brick", make_primitive("box", extents=[0.05, 0.08, 0.16]), "p")
+    T_true = make_transform(Rotation.from_euler("xyz", [0.5, -0.3, 0.4]).as_matrix(), [0.01, 0.02, 0.5])
+    observed = render_model_silhouette(brick.vertices, brick.faces, T_true, camera) > 0
+    wrong = Rotation.from_euler("y", 60, degrees=True).as_matrix() @ T_true[:3, :3]
+    copies = [wrong @ np.diag(d) for d in ([1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1])]
+    near = Rotation.from_rotvec(np.radians(10.0) * np.array([0.0, 0.6, 0.8])).as_matrix() @ T_true[:3, :3]
+    poses = [make_transform(R, T_true[:3, 3]) for R in [*copies, near]]
+    params = VerifyParams(starts_per_object=2, fits_per_object=2)
+    picked, _ = distinct_starts(MomentMatchedFit(brick, observed, camera), poses, params)
+    assert picked == [0, 4]
+    fit = fit_objects([(0, poses)], observed, camera, [brick], params=params)[0]
+    assert fit.start == 4 and fit.iou > 0.98
+    # Poses that only agree in this view (the depth-reversed twin of a tilt) stay distinct.
+    twin = np.diag([-1.0, -1.0, 1.0]) @ T_true[:3, :3] @ np.diag([1.0, -1.0, -1.0])
+    twin_poses = [T_true, make_transform(twin, T_true[:3, 3])]
+    picked, _ = distinct_starts(MomentMatchedFit(brick, observed, camera), twin_poses, params)
+    assert picked == [0, 1]
+    monkeypatch.setattr(verify, "SAME_START_IOU", 1.01)  # nothing is the same start
+    assert distinct_starts(MomentMatchedFit(brick, observed, camera), poses, params)[0] == [0, 1]
 
 
 def test_fitted_poses_are_in_the_mesh_frame(small_db, models, camera):
