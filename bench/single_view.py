@@ -109,6 +109,19 @@ def interleaved_timing(db, images, models, use_distance: bool) -> dict:
     return {f"{k}_ms_med": float(np.median(v)) for k, v in times.items()}
 
 
+def best_of_passes(db, images, use_distance: bool, passes: int = 5) -> dict:
+    """Descriptor-path medians over all passes and of each image's fastest pass. Between two runs
+    of one image all the others run, so every run sees the caches of a stream of new images;
+    the minimum drops only the moments when other work on this shared machine held the core."""
+    rec = SingleViewRecognizer(db)
+    for ti in images[:10]:
+        rec.recognize(ti.scene.image, CAMERA, ti.distance if use_distance else None)
+    times = np.array([[rec.recognize(ti.scene.image, CAMERA, ti.distance if use_distance else None).timings_ms["total"]
+                       for ti in images] for _ in range(passes)])
+    return {"passes": passes, "all_ms_med": float(np.median(times)), "best_ms_med": float(np.median(times.min(axis=0))),
+            "best_ms_p95": float(np.percentile(times.min(axis=0), 95))}
+
+
 def verification_row(name: str, verify: str, cue: str, res: dict) -> dict:
     """One row of the verification table."""
     return {"set": name, "verify": verify, "size_cue": cue, **res}
@@ -198,6 +211,12 @@ def main() -> None:
         everything[f"interleaved_timing_cue_{cue}"] = t
         print(f"end to end, the same images alternately (size cue {'on' if cue else 'off'}): median "
               f"{t['plain_ms_med']:.3f} ms without verification, {t['verify_ms_med']:.3f} ms with it")
+    for cue in (False, True):
+        t = best_of_passes(db320, images, cue)
+        everything[f"best_of_passes_cue_{cue}"] = t
+        print(f"descriptor path, {t['passes']} passes over the images (size cue {'on' if cue else 'off'}): median "
+              f"{t['all_ms_med']:.3f} ms over all passes, {t['best_ms_med']:.3f} ms of each image's fastest pass "
+              f"(p95 {t['best_ms_p95']:.3f} ms)")
 
     if not args.skip_size_set:
         size_config = ROOT / "config" / "size_set.yaml"
