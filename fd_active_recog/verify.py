@@ -132,7 +132,7 @@ ROTATION_MOVES = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 
 # its axis) cast the same silhouette from every side, a depth-reversed twin only from this one.
 # Without this, four symmetric copies of one wrong pose took every start of a bench miss.
 PROBE_TURNS = np.stack([np.eye(3), *Rotation.from_rotvec([[np.pi / 2, 0, 0], [0, np.pi / 2, 0]]).as_matrix()])
-SAME_START_IOU = 0.99
+SAME_START_IOU = 0.998
 
 
 class MomentMatchedFit:
@@ -215,8 +215,9 @@ def distinct_poses(poses: list[np.ndarray], count: int, min_angle_deg: float,
     picked: list[int] = []
     cos_limit = np.cos(np.radians(min_angle_deg))
     for k, T in enumerate(poses):
-        if all(min((np.trace(poses[j][:3, :3].T @ T[:3, :3]) - 1.0) / 2.0, 1.0) <= cos_limit
-               and not (same and same(j, k)) for j in picked):
+        # The rotation test first, against every pick: `same` may cost renders.
+        if all(min((np.trace(poses[j][:3, :3].T @ T[:3, :3]) - 1.0) / 2.0, 1.0) <= cos_limit for j in picked) \
+                and not (same and any(same(j, k) for j in picked)):
             picked.append(k)
             if len(picked) == count:
                 break
@@ -226,10 +227,16 @@ def distinct_poses(poses: list[np.ndarray], count: int, min_angle_deg: float,
 def distinct_starts(search: MomentMatchedFit, poses: list[np.ndarray],
                     params: VerifyParams) -> tuple[list[int], list[np.ndarray]]:
     """Which of an object's candidate poses T_cam_obj start fits, and those starts (centred frame),
-    moved onto the observed moments, where the fit will hold them."""
+    moved onto the observed moments, where the fit will hold them.
+
+    Starts are distinct poses (`distinct_poses`) whose silhouettes also differ, here or after
+    PROBE_TURNS, from those of every earlier start. The probes put every rotation at the first
+    start's translation: symmetric copies can arrive with translations a few mm apart, which
+    would part silhouettes that the rotations alone make equal.
+    """
     shift = make_transform(np.eye(3), search.model.centre)
     start = cache(lambda k: search.matched(poses[k] @ shift))
-    probes = cache(lambda k: search.probe_silhouettes(start(k)))
+    probes = cache(lambda k: search.probe_silhouettes(make_transform(start(k)[:3, :3], start(0)[:3, 3])))
 
     def same(a: int, b: int) -> bool:
         return all(silhouette_iou(x, y) >= SAME_START_IOU for x, y in zip(probes(a), probes(b), strict=True))

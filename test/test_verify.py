@@ -18,7 +18,7 @@ from fd_active_recog.errors import ConfigError, ImageError
 from fd_active_recog.geometry import make_transform
 from fd_active_recog.models import build_model, make_primitive
 from fd_active_recog.recognizer import RecognizerParams, SingleViewRecognizer, full_search_params
-from fd_active_recog.refine import ObservedView, RefineParams, keep_distance, refine_pose
+from fd_active_recog.refine import ObservedView, RefineParams, keep_distance, refine_pose, silhouette_iou
 from fd_active_recog.render import render_model_silhouette
 from fd_active_recog.scenes import SceneRenderer, random_pose
 from fd_active_recog.verify import (
@@ -260,19 +260,55 @@ def test_symmetric_copies_of_one_pose_are_one_start(camera, monkeypatch):
     wrong = Rotation.from_euler("y", 60, degrees=True).as_matrix() @ T_true[:3, :3]
     copies = [wrong @ np.diag(d) for d in ([1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1])]
     near = Rotation.from_rotvec(np.radians(10.0) * np.array([0.0, 0.6, 0.8])).as_matrix() @ T_true[:3, :3]
-    poses = [make_transform(R, T_true[:3, 3]) for R in [*copies, near]]
+    # The copies' translations differ by a few mm, as those of neighbouring database views do.
+    poses = [make_transform(R, T_true[:3, 3] + [0.003 * k, 0.0, 0.006 * k]) for k, R in enumerate([*copies, near])]
     params = VerifyParams(starts_per_object=2, fits_per_object=2)
     picked, _ = distinct_starts(MomentMatchedFit(brick, observed, camera), poses, params)
     assert picked == [0, 4]
     fit = fit_objects([(0, poses)], observed, camera, [brick], params=params)[0]
     assert fit.start == 4 and fit.iou > 0.98
-    # Poses that only agree in this view (the depth-reversed twin of a tilt) stay distinct.
-    twin = np.diag([-1.0, -1.0, 1.0]) @ T_true[:3, :3] @ np.diag([1.0, -1.0, -1.0])
-    twin_poses = [T_true, make_transform(twin, T_true[:3, 3])]
-    picked, _ = distinct_starts(MomentMatchedFit(brick, observed, camera), twin_poses, params)
-    assert picked == [0, 1]
     monkeypatch.setattr(verify, "SAME_START_IOU", 1.01)  # nothing is the same start
     assert distinct_starts(MomentMatchedFit(brick, observed, camera), poses, params)[0] == [0, 1]
+
+
+def test_a_cylinder_spun_about_its_axis_is_one_start(camera):
+    # Any spin about the axis is a copy, not only the ones the tessellation repeats; the probe
+    # turns are about the camera's axes, so every copy's probes agree.
+    cylinder = build_model("cylinder", make_primitive("cylinder", radius=0.035, height=0.16), "p")
+    T_true = make_transform(Rotation.from_euler("xyz", [0.9, 0.2, -0.3]).as_matrix(), [0.0, 0.02, 0.45])
+    observed = render_model_silhouette(cylinder.vertices, cylinder.faces, T_true, camera) > 0
+    wrong = Rotation.from_euler("x", 50, degrees=True).as_matrix() @ T_true[:3, :3]
+    spun = wrong @ Rotation.from_euler("z", 37, degrees=True).as_matrix()
+    poses = [make_transform(R, T_true[:3, 3]) for R in (wrong, spun, T_true[:3, :3])]
+    params = VerifyParams(starts_per_object=2)
+    assert distinct_starts(MomentMatchedFit(cylinder, observed, camera), poses, params)[0] == [0, 2]
+
+
+def test_a_pose_that_only_looks_the_same_from_here_is_a_start_of_its_own(camera, monkeypatch):
+    # A cylinder with a tall handle on one side and a flat lug of the same volume on the other
+    # (so the centre stays on the axis), seen with the handle towards the camera or away from
+    # it: both hide inside the body's outline, and only a turned view tells the poses apart.
+    from fd_active_recog import verify
+
+    handle, lug = trimesh.creation.box([0.03, 0.012, 0.05]), trimesh.creation.box([0.03, 0.05, 0.012])
+    handle.apply_translation([0.05, 0.0, 0.0])
+    lug.apply_translation([-0.05, 0.0, 0.0])
+    mug = build_model("mug", trimesh.util.concatenate([trimesh.creation.cylinder(0.04, 0.10, sections=48),
+                                                       handle, lug]), "p")
+    # Axis up the image, handle towards the camera, rolled in the image.
+    facing = np.column_stack([[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+    R = Rotation.from_euler("z", 20, degrees=True).as_matrix() @ facing
+    away = R @ Rotation.from_euler("z", 180, degrees=True).as_matrix()
+    own = make_transform(np.eye(3), -mug.centre)
+    poses = [make_transform(Ri, [0.0, 0.0, 0.5]) @ own for Ri in (R, away)]
+    observed = render_model_silhouette(mug.vertices, mug.faces, make_transform(R, [0.0, 0.0, 0.5]), camera) > 0
+    search = MomentMatchedFit(mug, observed, camera)
+    here, turned = (search.probe_silhouettes(T @ np.linalg.inv(own)) for T in poses)
+    assert silhouette_iou(here[0], turned[0]) > 0.999 and silhouette_iou(here[2], turned[2]) < 0.98
+    params = VerifyParams(starts_per_object=2)
+    assert distinct_starts(search, poses, params)[0] == [0, 1]
+    monkeypatch.setattr(verify, "PROBE_TURNS", verify.PROBE_TURNS[:1])  # this view alone
+    assert distinct_starts(MomentMatchedFit(mug, observed, camera), poses, params)[0] == [0]
 
 
 def test_fitted_poses_are_in_the_mesh_frame(small_db, models, camera):
