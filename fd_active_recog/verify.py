@@ -5,8 +5,8 @@ silhouette overlaps the scene best ranks first.
 Descriptor costs compare the scene with discrete database views, so the true object can lose to
 a look-alike whose stored view happens to lie closer to the unseen viewpoint. A continuous pose
 fit on the mesh removes that discretisation. Successive halving bounds the cost: every leading
-object gets a coarse fit from the best-overlapping of its distinct candidate poses, and only the
-finalists get the fine 6-DoF steps.
+object gets coarse fits from each of its distinct candidate poses (symmetric copies of one pose
+count once), the best counts, and only the finalists get the fine 6-DoF steps.
 
 The coarse fit searches rotation alone, and every trial rotation gets the translation whose
 silhouette has the observed area and centroid. In one view, tilt and depth trade off (an
