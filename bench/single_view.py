@@ -5,7 +5,7 @@ accuracy, recall of the true object in the candidate set and the set's size, the
 candidate's pose errors, times per stage, and database build time per object. Then the size
 cue on objects that differ mainly in size, and the OpenCV baselines side by side.
 
-    .venv/bin/python bench/single_view.py [--per-object 20] [--seed 1]
+    .venv/bin/python bench/single_view.py [--objects CONFIG] [--per-object 20] [--seed 1]
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from pathlib import Path
 
 import numpy as np
 from common import (
@@ -129,6 +130,8 @@ def verification_row(name: str, verify: str, cue: str, res: dict) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--objects", type=Path, default=ROOT / "config" / "objects.yaml",
+                    help="objects config to measure (default: the bundled default objects)")
     ap.add_argument("--per-object", type=int, default=20, help="test images per object")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--json", action="store_true", help="also print one JSON line with every figure")
@@ -140,7 +143,7 @@ def main() -> None:
     ap.add_argument("--only-baselines", action="store_true")
     args = ap.parse_args()
 
-    config = ROOT / "config" / "objects.yaml"
+    config = args.objects.resolve()
     models, _ = load_objects_config(config)
     symmetric = symmetric_names(config)
     t0 = time.perf_counter()
@@ -164,7 +167,7 @@ def main() -> None:
                 rows.append(row)
                 everything[f"{views}_{chi}_{clusters}"] = res
                 print(f"  {views} views chi {chi} clusters {clusters}: stages (median ms) {res['stages_ms_med']}")
-    print("\n## Single view, default objects")
+    print(f"\n## Single view, {'default objects' if config == ROOT / 'config' / 'objects.yaml' else config}")
     print(table(rows, ["views", "chi", "clusters", "K", "top1", "recall", "set_median", "set_p95",
                        "misses", "lookalike_misses", "inplane_med_deg", "rot_med_deg", "scale_err_med", "iou_med",
                        "iou_p10",
