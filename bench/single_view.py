@@ -32,6 +32,13 @@ from fd_active_recog.models import load_objects_config
 from fd_active_recog.recognizer import RecognizerParams, SingleViewRecognizer
 from fd_active_recog.viewsphere import view_sphere_for_count
 
+DEFAULT_OBJECTS = ROOT / "config" / "objects.yaml"
+
+
+def recognize(rec: SingleViewRecognizer, ti, use_distance: bool):
+    """One test image through a recognizer, with its true distance when the size cue is on."""
+    return rec.recognize(ti.scene.image, CAMERA, ti.distance if use_distance else None)
+
 
 def evaluate(db, images, symmetric, params: RecognizerParams, use_distance: bool = False, models=None) -> dict:
     """Accuracy and time figures of one configuration; `models` turn on the verification."""
@@ -45,10 +52,10 @@ def evaluate(db, images, symmetric, params: RecognizerParams, use_distance: bool
     verified_ms: list[float] = []
     for ti in images[:10]:
         # Warm-up, untimed: a running node is past its first calls (imports, caches, allocator).
-        rec.recognize(ti.scene.image, CAMERA, ti.distance if use_distance else None)
+        recognize(rec, ti, use_distance)
     for ti in images:
         scene, m = ti.scene, ti.model
-        r = rec.recognize(scene.image, CAMERA, ti.distance if use_distance else None)
+        r = recognize(rec, ti, use_distance)
         for k, v in r.timings_ms.items():
             stage_ms.setdefault(k, []).append(v)
         if r.verified:
@@ -104,7 +111,7 @@ def interleaved_timing(db, images, models, use_distance: bool) -> dict:
     for i, ti in enumerate(images[:10] + images):
         order = [("plain", plain), ("verify", verified)][:: 1 if i % 2 else -1]
         for name, rec in order:
-            total = rec.recognize(ti.scene.image, CAMERA, ti.distance if use_distance else None).timings_ms["total"]
+            total = recognize(rec, ti, use_distance).timings_ms["total"]
             if i >= 10:  # the first ten are warm-up
                 times[name].append(total)
     return {f"{k}_ms_med": float(np.median(v)) for k, v in times.items()}
@@ -116,9 +123,8 @@ def best_of_passes(db, images, use_distance: bool, passes: int = 5) -> dict:
     the minimum drops only the moments when other work on this shared machine held the core."""
     rec = SingleViewRecognizer(db)
     for ti in images[:10]:
-        rec.recognize(ti.scene.image, CAMERA, ti.distance if use_distance else None)
-    times = np.array([[rec.recognize(ti.scene.image, CAMERA, ti.distance if use_distance else None).timings_ms["total"]
-                       for ti in images] for _ in range(passes)])
+        recognize(rec, ti, use_distance)
+    times = np.array([[recognize(rec, ti, use_distance).timings_ms["total"] for ti in images] for _ in range(passes)])
     return {"passes": passes, "all_ms_med": float(np.median(times)), "best_ms_med": float(np.median(times.min(axis=0))),
             "best_ms_p95": float(np.percentile(times.min(axis=0), 95))}
 
@@ -130,7 +136,7 @@ def verification_row(name: str, verify: str, cue: str, res: dict) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--objects", type=Path, default=ROOT / "config" / "objects.yaml",
+    ap.add_argument("--objects", type=Path, default=DEFAULT_OBJECTS,
                     help="objects config to measure (default: the bundled default objects)")
     ap.add_argument("--per-object", type=int, default=20, help="test images per object")
     ap.add_argument("--seed", type=int, default=1)
@@ -167,7 +173,7 @@ def main() -> None:
                 rows.append(row)
                 everything[f"{views}_{chi}_{clusters}"] = res
                 print(f"  {views} views chi {chi} clusters {clusters}: stages (median ms) {res['stages_ms_med']}")
-    print(f"\n## Single view, {'default objects' if config == ROOT / 'config' / 'objects.yaml' else config}")
+    print(f"\n## Single view, {'default objects' if config == DEFAULT_OBJECTS else config}")
     print(table(rows, ["views", "chi", "clusters", "K", "top1", "recall", "set_median", "set_p95",
                        "misses", "lookalike_misses", "inplane_med_deg", "rot_med_deg", "scale_err_med", "iou_med",
                        "iou_p10",
