@@ -24,7 +24,8 @@ sys.path.insert(0, str(ROOT))
 BIN = Path(sys.executable).parent
 
 from fd_active_recog.bags import bag_info, read_frames  # noqa: E402
-from fd_active_recog.cli import build_or_reuse, cache_dir, default_config_path  # noqa: E402
+from fd_active_recog.database import load_or_build  # noqa: E402
+from fd_active_recog.paths import cache_dir, default_config_path  # noqa: E402
 from fd_active_recog.recognizer import SingleViewRecognizer  # noqa: E402
 from fd_active_recog.ros.node_main import child_ros_env  # noqa: E402
 
@@ -64,7 +65,7 @@ def main() -> None:
 
     # offline recognition throughput on rendered frames of the default objects
     config = default_config_path()
-    db = build_or_reuse(config, cache_dir() / f"{config.stem}_320.npz", progress=False)
+    db = load_or_build(config, cache_dir() / f"{config.stem}_320.npz", progress=False)
     with tempfile.TemporaryDirectory() as tmp:
         from bags_stream import write_stream  # a bag of rendered frames, no DDS
 

@@ -6,8 +6,8 @@ import numpy as np
 
 from fd_active_recog.bags import SegmentedBagWriter, typestore
 from fd_active_recog.camera import intrinsics_for_fov
-from fd_active_recog.database import models_from_manifest
 from fd_active_recog.episodes import random_truth
+from fd_active_recog.models import rebuild_models
 from fd_active_recog.scenes import SceneRenderer, random_pose
 
 
@@ -15,7 +15,7 @@ def write_stream(path, db, frames: int = 100) -> None:
     store = typestore()
     T_ = store.types
     cam = intrinsics_for_fov(640, 480, 60)
-    models = models_from_manifest(db.manifest)
+    models = rebuild_models(db.manifest)
     rng = np.random.default_rng(0)
     renderer = SceneRenderer(cam)
     w = SegmentedBagWriter(path, "mcap", 5.0)

@@ -20,16 +20,17 @@ from dataclasses import replace
 import numpy as np
 from common import CAMERA, ROOT, table
 
-from fd_active_recog.cli import build_or_reuse, cache_dir, summarise_episodes
-from fd_active_recog.database import models_from_manifest
+from fd_active_recog.database import load_or_build
 from fd_active_recog.engine import ActiveParams, Engine
-from fd_active_recog.episodes import VirtualCamera, random_truth, run_episode
+from fd_active_recog.episodes import VirtualCamera, random_truth, run_episode, summarise_episodes
+from fd_active_recog.models import rebuild_models
+from fd_active_recog.paths import cache_dir
 
 
 def run_set(config_name: str, trials: int, seed: int, min_views: int) -> list[dict]:
     config = ROOT / "config" / config_name
-    db = build_or_reuse(config, cache_dir() / f"{config.stem}_320.npz", progress=False)
-    models = models_from_manifest(db.manifest)
+    db = load_or_build(config, cache_dir() / f"{config.stem}_320.npz", progress=False)
+    models = rebuild_models(db.manifest)
     params = replace(ActiveParams(), min_views=min_views)
     rows = []
     for planner in ("nbv", "random", "fixed"):

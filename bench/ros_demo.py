@@ -20,8 +20,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from fd_active_recog.cli import build_or_reuse, cache_dir, default_config_path  # noqa: E402
+from fd_active_recog.database import load_or_build  # noqa: E402
 from fd_active_recog.models import load_objects_config  # noqa: E402
+from fd_active_recog.paths import cache_dir, default_config_path  # noqa: E402
 from fd_active_recog.ros.demo import run_demo  # noqa: E402
 
 
@@ -33,7 +34,7 @@ def main() -> None:
     args = ap.parse_args()
     config = default_config_path()
     db_path = cache_dir() / f"{config.stem}_320.npz"
-    build_or_reuse(config, db_path, progress=False)
+    load_or_build(config, db_path, progress=False)
     names = [m.name for m in load_objects_config(config)[0]]
     rng = np.random.default_rng(args.seed)
     results = []

@@ -24,6 +24,7 @@ from fd_active_recog.camera import intrinsics_for_fov  # noqa: E402
 from fd_active_recog.contour import extract_contour  # noqa: E402
 from fd_active_recog.models import load_objects_config  # noqa: E402
 from fd_active_recog.nbv import camera_pose  # noqa: E402
+from fd_active_recog.render import silhouette_iou  # noqa: E402
 from sim.arm_driver_node import resting_pose  # noqa: E402
 from sim.scene import SimScene  # noqa: E402
 
@@ -51,7 +52,7 @@ def main() -> None:
             if contour.polygon is not None:
                 cv2.fillPoly(filled, [np.round(contour.polygon).astype(np.int32)], 1)
             truth, est = frame.object_mask.astype(bool), filled.astype(bool)
-            ious.append(float((truth & est).sum() / max((truth | est).sum(), 1)))
+            ious.append(float(silhouette_iou(truth, est)))
         scene.close()
     v = np.array(ious)
     print(json.dumps({"views": len(v), "iou_median": round(float(np.median(v)), 4),

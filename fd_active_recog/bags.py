@@ -13,8 +13,8 @@ import yaml
 
 from .camera import CameraIntrinsics
 from .errors import BagError, FdError, ImageError
-from .geometry import poses_close
-from .pose_pairing import STILL_ROTATION_DEG, STILL_TRANSLATION, PoseHistory
+from .pose_pairing import STILL_ROTATION_DEG, STILL_TRANSLATION, PoseHistory, still_runs
+from .stop_reasons import StopReason
 
 # What `bag record` takes by default: the camera side and the recognizer's outputs.
 DEFAULT_TOPICS = {
@@ -287,12 +287,8 @@ def read_frames(
 def settled_frames(frames: list[Frame], settle_frames: int = 2, translation: float = STILL_TRANSLATION,
                    rotation_deg: float = STILL_ROTATION_DEG) -> list[Frame]:
     """One frame per period in which the camera stood still (the views an episode used)."""
-    out: list[Frame] = []
-    run = 1
-    for prev, cur in zip(frames[:-1], frames[1:], strict=True):
-        run = run + 1 if poses_close(prev.T_world_cam, cur.T_world_cam, translation, rotation_deg) else 1
-        if run == settle_frames:
-            out.append(cur)
+    runs = still_runs([f.T_world_cam for f in frames], translation, rotation_deg)
+    out = [f for f, run in zip(frames, runs, strict=True) if run == settle_frames]
     if not out and frames:
         out.append(frames[0])
     return out
@@ -332,7 +328,7 @@ def recognize_bag(path: str | Path, engine, image_topic: str = "camera/image_raw
         if engine.done:
             break
     doc = result_document(engine.result(), taken, time.perf_counter() - t0,
-                          None if engine.done else "end_of_bag")
+                          None if engine.done else StopReason.END_OF_BAG)
     doc["frames_in_bag"] = len(frames)
     doc["problems_skipped"] = len(skipped)  # undecodable images, invalid poses or camera_info, bad messages
     doc["skipped"] = skipped[:5]

@@ -7,110 +7,36 @@ import json
 import os
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from .arguments import (
+    RECORD_HELP,
+    OneLineParser,
+    add_record_arguments,
+    nonnegative_float,
+    nonnegative_int,
+    positive_float,
+    positive_int,
+)
 from .camera import intrinsics_for_fov, load_camera_info
-from .contour import ContourResult, validate_image
-from .database import BuildSettings, Database, build_database, load_database, model_from_manifest_entry
+from .contour import ContourResult
+from .database import BuildSettings, Database, build_database, config_views, load_database, load_or_build, settings_from
 from .errors import ConfigError, FdError, ImageError
-from .models import ObjectModel, load_mesh_model, load_objects_config
+from .images import read_image
+from .models import ObjectModel, OnMissing, load_mesh_model, load_objects_config, rebuild_models
+from .nbv import PlannerKind
+from .paths import cache_dir, default_config_path
 from .recognizer import RecognizerParams, SingleViewRecognizer, ViewResult
 from .viewsphere import view_sphere_for_count
-from .yamlfile import non_negative, params_from_mapping, positive, read_yaml
-
-PACKAGE_ROOT = Path(__file__).resolve().parent.parent
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """Usage errors in the package's error format: one line on stderr, exit status 2."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        """Print `fd-active-recog: error: ...` and exit 2."""
-        where = self.prog.removeprefix("fd-active-recog").strip()
-        print(f"fd-active-recog: error: {where + ': ' if where else ''}{message} (see --help)", file=sys.stderr)
-        sys.exit(2)
-
-
-def _number(kind: type, valid, what: str):
-    def parse(text: str):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
-        if not valid(value):
-            raise argparse.ArgumentTypeError(f"must be {what}, got {text}")
-        return value
-
-    return parse
-
-
-positive_int = _number(int, positive, "a positive integer")
-nonnegative_int = _number(int, non_negative, "an integer >= 0")
-positive_float = _number(float, positive, "a positive finite number")
-nonnegative_float = _number(float, non_negative, "a finite number >= 0")
-
-
-def installed_config(name: str) -> Path:
-    """A bundled config file: the checkout's config/, else the share folder of the install that
-    holds this package (ament index, i.e. a colcon or ROS install), else the Python prefix's."""
-    local = PACKAGE_ROOT / "config" / name
-    if local.is_file():
-        return local
-    candidates = []
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        candidates.append(Path(get_package_share_directory("fd_active_recog")))
-    except (ImportError, LookupError, OSError, ValueError):
-        pass
-    # A colcon install lays out <prefix>/lib/pythonX.Y/site-packages/fd_active_recog next to
-    # <prefix>/share/fd_active_recog, with or without the ament index on the environment.
-    for parent in Path(__file__).resolve().parents:
-        candidates.append(parent / "share" / "fd_active_recog")
-    candidates.append(Path(sys.prefix) / "share" / "fd_active_recog")
-    for share in candidates:
-        if (share / "config" / name).is_file():
-            return share / "config" / name
-    return candidates[-1] / "config" / name
-
-
-def default_config_path() -> Path:
-    """The bundled default objects (config/objects.yaml)."""
-    return installed_config("objects.yaml")
-
-
-def cache_dir() -> Path:
-    """Where generated databases and demo outputs live (never inside the repository)."""
-    base = os.environ.get("FD_ACTIVE_RECOG_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "fd_active_recog"
-    )
-    return Path(base)
-
-
-def read_image(path: str | Path) -> np.ndarray:
-    """Read an image file (any OpenCV format, 8 or 16 bit) as an RGB or grey uint8 array."""
-    p = Path(path)
-    if not p.is_file():
-        raise ImageError(f"image not found: {p}")
-    img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise ImageError(f"cannot decode image {p} (not an image file, or corrupt)")
-    if img.ndim == 3 and img.shape[2] >= 3:
-        img = cv2.cvtColor(img[:, :, :3], cv2.COLOR_BGR2RGB)
-    return validate_image(img)
 
 
 def _settings_from(args: argparse.Namespace, defaults: dict) -> BuildSettings:
-    merged = {**defaults}
-    for key in ("chi", "clusters", "distance", "image_size", "n_samples", "seed"):
-        value = getattr(args, key, None)
-        if value is not None:
-            merged[key] = value
-    merged.pop("views", None)
-    return params_from_mapping(BuildSettings, merged, "database")
+    keys = ("chi", "clusters", "distance", "image_size", "n_samples", "seed")
+    return settings_from(defaults, {key: getattr(args, key, None) for key in keys})
 
 
 def load_models(args: argparse.Namespace) -> tuple[list[ObjectModel], dict]:
@@ -135,34 +61,6 @@ def warn_about_scale(models: list[ObjectModel], largest: float = 5.0) -> None:
         if size > largest:
             print(f"fd-active-recog: warning: {m.name} is {size:.4g} m across; meshes are read in metres "
                   "(for a file in millimetres use --config with 'scale: 0.001')", file=sys.stderr)
-
-
-def config_views(defaults: dict) -> int:
-    """The `views` of a config's database block (320 when absent)."""
-    views = defaults.get("views", 320)
-    if isinstance(views, bool) or not isinstance(views, int) or views < 1:
-        raise ConfigError(f"database.views must be a positive whole number, got {views!r}")
-    return views
-
-
-def build_or_reuse(config: Path, out: Path, views: int | None = None, progress: bool = True) -> Database:
-    """Database of a config file, rebuilt only when the objects or settings changed."""
-    models, defaults = load_objects_config(config)
-    views = views or config_views(defaults)
-    settings = _settings_from(argparse.Namespace(), defaults)
-    if out.is_file():
-        try:
-            db = load_database(out)
-            same = [(o["mesh_hash"], o.get("spec")) for o in db.manifest["objects"]] == [
-                (m.mesh_hash, json.loads(json.dumps(m.spec))) for m in models
-            ]
-            if same and db.manifest["settings"] == settings.__dict__ and len(db.directions) == views:
-                return db
-        except FdError:
-            pass
-    db = build_database(models, view_sphere_for_count(views), settings, progress=progress, workers=os.cpu_count() or 1)
-    db.save(out)
-    return db
 
 
 def check_output_file(out: Path, inputs: list[str]) -> None:
@@ -226,48 +124,19 @@ def cmd_build_db(args: argparse.Namespace) -> int:
     return 0
 
 
-def read_param_block(path: str, block: str) -> dict:
-    """The `block:` mapping of a parameter YAML file (or the whole file when it has no such key)."""
-    doc = read_yaml(path, ConfigError, "parameter file") or {}
-    if not isinstance(doc, dict):
-        raise ConfigError(f"parameter file {path} must hold a mapping")
-    return doc.get(block, doc)
-
-
-def load_recognizer_params(path: str | None) -> RecognizerParams:
-    """Recognizer parameters from a YAML file (`recognizer:` block or a bare mapping)."""
-    return RecognizerParams.from_dict(read_param_block(path, "recognizer")) if path else RecognizerParams()
-
-
-def verification_models(db: Database, params: RecognizerParams) -> list[ObjectModel | None] | None:
-    """The database's meshes for verifying ambiguous views, None for each one that cannot be
-    rebuilt (with one warning): views whose leading objects lack a mesh are ranked by
-    descriptor cost alone."""
-    if not params.verify.enabled:
-        return None
-    models: list[ObjectModel | None] = []
-    problems = []
-    for entry in db.manifest["objects"]:
-        try:
-            models.append(model_from_manifest_entry(entry))
-        except FdError as exc:
-            models.append(None)
-            problems.append(str(exc))
-    if problems:
-        print(f"fd-active-recog: warning: {'; '.join(problems)}; ambiguous views that need "
-              f"{'this object' if len(problems) == 1 else 'these objects'} are ranked by descriptors only, "
-              "without verification", file=sys.stderr)
-    return models
-
-
 def cmd_recognize(args: argparse.Namespace) -> int:
     """Recognise images: one JSON line per image."""
     db = load_database(args.db)
     camera = load_camera_info(args.camera_info)
-    params = load_recognizer_params(args.params)
+    params = RecognizerParams.from_file(args.params)
     if args.no_clusters:
-        params = RecognizerParams(**{**params.__dict__, "use_clusters": False})
-    recognizer = SingleViewRecognizer(db, params, None if args.no_verify else verification_models(db, params))
+        params = replace(params, use_clusters=False)
+    # Views whose leading objects lack a mesh are ranked by descriptor cost alone.
+    models = rebuild_models(
+        db.manifest, OnMissing.WARN,
+        consequence="ambiguous views that need it are ranked by descriptors only, without verification",
+    ) if params.verify.enabled and not args.no_verify else None
+    recognizer = SingleViewRecognizer(db, params, models)
     failures = 0
     for path in args.images:
         t0 = time.perf_counter()
@@ -323,7 +192,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     config = Path(args.config) if args.config else default_config_path()
     db_path = cache_dir() / f"{config.stem}_{args.views}.npz"
     print(f"database: {db_path}", file=sys.stderr)
-    build_or_reuse(config, db_path, args.views)
+    load_or_build(config, db_path, args.views)
     if args.offline:
         sim = argparse.Namespace(db=str(db_path), planner=args.planner, trials=args.count, seed=args.seed, json=True,
                                  params=None, max_views=None, objects=[args.object] if args.object else None,
@@ -342,66 +211,30 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0 if verdict["correct"] else 1
 
 
-def load_active_params(path: str | None):
-    """Active-recognition parameters from a YAML file (see config/active.yaml)."""
-    from .engine import ActiveParams
-
-    return ActiveParams.from_dict(read_param_block(path, "active")) if path else ActiveParams()
-
-
-def summarise_episodes(outcomes: list, planner: str) -> dict:
-    """Figures of a set of episodes (the final line of `simulate`)."""
-    views = np.array([o.result.views for o in outcomes])
-    planning = [s.timings_ms["planning"] for o in outcomes for s in o.result.steps if s.plan is not None]
-    step_ms = [s.timings_ms["total"] for o in outcomes for s in o.result.steps]
-    reasons: dict[str, int] = {}
-    for o in outcomes:
-        reasons[str(o.result.stop_reason)] = reasons.get(str(o.result.stop_reason), 0) + 1
-    return {
-        "planner": planner,
-        "trials": len(outcomes),
-        "success_rate": float(np.mean([o.success for o in outcomes])),
-        "object_rate": float(np.mean([o.correct_object for o in outcomes])),
-        "mean_views": float(views.mean()),
-        "p95_views": float(np.percentile(views, 95)),
-        "moves_mean": float((views - 1).mean()),
-        "multi_view_share": float((views > 1).mean()),
-        # Episodes whose first view left object or pose open (the rest only took a confirming view).
-        "ambiguous_first_view_share": float(np.mean([
-            len(o.result.steps) > 1 and not (o.result.steps[0].plan is not None and o.result.steps[0].plan.confirming)
-            for o in outcomes])),
-        "mean_planning_ms": float(np.mean(planning)) if planning else 0.0,
-        "mean_step_ms": float(np.mean(step_ms)),
-        "planning_share": float(np.sum(planning) / max(np.sum(step_ms), 1e-9)),
-        "median_held_out_iou": float(np.median([o.iou for o in outcomes])),
-        "stop_reasons": reasons,
-    }
-
-
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Offline active-recognition episodes around rendered ground-truth objects."""
-    from .database import models_from_manifest
-    from .engine import Engine
-    from .episodes import VirtualCamera, random_truth, run_episode
+    from .engine import ActiveParams, Engine
+    from .episodes import VirtualCamera, random_truth, run_episode, summarise_episodes
 
     if args.trials < 1:
         raise ConfigError(f"--trials must be >= 1, got {args.trials}")
-    params = load_active_params(args.params)
+    params = ActiveParams.from_file(args.params)
     if args.max_views is not None:
-        params = type(params)(**{**params.__dict__, "max_views": args.max_views})
+        params = replace(params, max_views=args.max_views)
     if args.db:
         db = load_database(args.db)
     else:
         config = default_config_path()
-        db = build_or_reuse(config, cache_dir() / f"{config.stem}_320.npz", progress=not args.json)
-    models = models_from_manifest(db.manifest)
+        db = load_or_build(config, cache_dir() / f"{config.stem}_320.npz", progress=not args.json)
+    all_models = rebuild_models(db.manifest)
+    models = all_models
     if args.objects:
         unknown = sorted(set(args.objects) - {m.name for m in models})
         if unknown:
             raise ConfigError(f"--objects not in the database: {unknown}")
         models = [m for m in models if m.name in args.objects]
     camera = intrinsics_for_fov(640, 480, 60.0)
-    engine = Engine(db, params, planner=args.planner, seed=args.seed, models=models_from_manifest(db.manifest))
+    engine = Engine(db, params, planner=args.planner, seed=args.seed, models=all_models)
     rng = np.random.default_rng(args.seed)
     starts = engine.sphere.directions[engine.reachability.mask(engine.sphere.directions)]
     if len(starts) == 0:
@@ -431,24 +264,17 @@ def cmd_bag(args: argparse.Namespace) -> int:
         print(json.dumps(bag_info(args.bag)))
         return 0
     if args.bag_command == "recognize":
-        from .database import models_from_manifest
-        from .engine import Engine
+        from .engine import ActiveParams, Engine
 
         db = load_database(args.db)
-        try:
-            models = models_from_manifest(db.manifest)
-        except FdError:
-            models = None
-        engine = Engine(db, load_active_params(args.params), args.planner, 0, models)
+        engine = Engine(db, ActiveParams.from_file(args.params), args.planner, 0,
+                        rebuild_models(db.manifest, OnMissing.WARN, consequence="the final pose is not refined"))
         print(json.dumps(recognize_bag(args.bag, engine, args.image_topic, args.pose_topic, args.info_topic)))
         return 0
-    from .ros.bag_nodes import parse_topics, play, record
+    from .ros.bag_nodes import play, record_command
 
     if args.bag_command == "record":
-        out = args.out or time.strftime("fd_bag_%Y%m%d_%H%M%S")
-        counts = record(out, parse_topics(args.topics), args.storage, args.segment_seconds, args.duration,
-                        args.reliable)
-        print(json.dumps({"bag": out, "messages": counts}))
+        print(json.dumps(record_command(args)))
         return 0
     remap = {}
     for r in args.remap or []:
@@ -514,7 +340,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     m = sub.add_parser("simulate", help="offline active-recognition episodes with a virtual camera")
     m.add_argument("--db", help="database (default: the bundled objects, built or reused from the cache)")
-    m.add_argument("--planner", choices=["nbv", "random", "fixed"], default="nbv")
+    m.add_argument("--planner", choices=list(PlannerKind), default=PlannerKind.NBV)
     m.add_argument("--trials", type=positive_int, default=20)
     m.add_argument("--seed", type=nonnegative_int, default=0)
     m.add_argument("--json", action="store_true", help="one JSON line per episode before the summary line")
@@ -528,15 +354,7 @@ def build_parser() -> argparse.ArgumentParser:
     bag_sub = bag.add_subparsers(dest="bag_command", required=True)
     bi = bag_sub.add_parser("info", help="topics, types, counts and duration of a bag")
     bi.add_argument("bag")
-    br = bag_sub.add_parser("record", help="record camera topics and recognizer outputs as raw CDR")
-    br.add_argument("--out", help="bag folder to create (default: fd_bag_<time>)")
-    br.add_argument("--storage", choices=["mcap", "sqlite3"], default="mcap")
-    br.add_argument("--topics", nargs="+", help="TOPIC or TOPIC:pkg/msg/Type (default: camera topics and outputs)")
-    br.add_argument("--segment-seconds", type=positive_float, default=1.0,
-                    help="close a storage file this often, so a crash loses at most this much")
-    br.add_argument("--duration", type=positive_float, help="stop after this many seconds (default: until Ctrl-C)")
-    br.add_argument("--reliable", action="store_true",
-                    help="reliable QoS on every topic (no drops; matches reliable publishers only)")
+    add_record_arguments(bag_sub.add_parser("record", help=RECORD_HELP))
     bp = bag_sub.add_parser("play", help="publish a bag with its original timing")
     bp.add_argument("bag")
     bp.add_argument("--rate", type=positive_float, default=1.0)
@@ -548,7 +366,7 @@ def build_parser() -> argparse.ArgumentParser:
     bn.add_argument("bag")
     bn.add_argument("--db", required=True)
     bn.add_argument("--params", help="active-recognition parameter YAML")
-    bn.add_argument("--planner", choices=["nbv", "random", "fixed"], default="nbv")
+    bn.add_argument("--planner", choices=list(PlannerKind), default=PlannerKind.NBV)
     bn.add_argument("--image-topic", default="camera/image_raw")
     bn.add_argument("--pose-topic", default="camera/pose")
     bn.add_argument("--info-topic", default="camera/camera_info")
@@ -559,7 +377,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--views", type=positive_int, default=320)
     d.add_argument("--object", help="object to place (default: a random default object)")
     d.add_argument("--seed", type=nonnegative_int, default=0, help="object choice, placement and noise")
-    d.add_argument("--planner", choices=["nbv", "random", "fixed"], default="nbv")
+    d.add_argument("--planner", choices=list(PlannerKind), default=PlannerKind.NBV)
     d.add_argument("--picture", help="where to write the episode picture (default: the cache folder)")
     d.add_argument("--offline", action="store_true", help="offline episodes with the virtual camera, no ROS")
     d.add_argument("--count", type=positive_int, default=19, help="episodes with --offline")

@@ -26,13 +26,14 @@ from tqdm import tqdm
 
 from . import __version__
 from .camera import CameraIntrinsics
+from .config import params_from_mapping
 from .contour import DEFAULT_SAMPLES, contour_from_mask
 from .descriptors import fourier_descriptors, kept_indices, modulus_features, select_K
-from .errors import ConfigError, DatabaseError
+from .errors import ConfigError, DatabaseError, FdError
 from .geometry import make_transform
-from .models import ObjectModel
+from .models import ObjectModel, load_objects_config
 from .render import render_model_silhouette
-from .viewsphere import ViewSphere, make_view_sphere
+from .viewsphere import ViewSphere, make_view_sphere, view_sphere_for_count
 
 FORMAT_NAME = "fd_active_recog.database"
 FORMAT_VERSION = 1
@@ -97,6 +98,8 @@ class Database:
     unit_moduli: np.ndarray = field(init=False, repr=False)  # |S| / ||S||, for (8)
     energy: np.ndarray = field(init=False, repr=False)  # S^* S, for (10)
     lookup: np.ndarray = field(init=False, repr=False)  # (n_objects, V) -> database row
+    centres: np.ndarray = field(init=False, repr=False)  # (n_objects, 3) model centre in each object's own frame
+    distances: np.ndarray = field(init=False, repr=False)  # (n_objects,) render distance, metres
 
     def __post_init__(self) -> None:
         self.moduli = np.abs(self.S).astype(np.float32)
@@ -106,6 +109,8 @@ class Database:
         self.unit_moduli = (self.moduli / np.sqrt(self.energy)[:, None]).astype(np.float32)
         self.lookup = np.full((len(self.object_names), len(self.directions)), -1, dtype=np.int64)
         self.lookup[self.view_object, self.view_index] = np.arange(len(self.view_object))
+        self.centres = np.array([o["centre"] for o in self.manifest["objects"]], dtype=float).reshape(-1, 3)
+        self.distances = np.array([o["distance"] for o in self.manifest["objects"]], dtype=float)
 
     @property
     def object_names(self) -> list[str]:
@@ -127,9 +132,10 @@ class Database:
         """Frequencies of the kept coefficients."""
         return kept_indices(self.n_samples, self.K)
 
-    def object_distance(self, obj: np.ndarray | int) -> np.ndarray:
-        """Render distance (metres) of object(s)."""
-        return np.array([o["distance"] for o in self.manifest["objects"]])[obj]
+    @functools.cached_property
+    def sphere(self) -> ViewSphere:
+        """The view sphere the database was rendered from (also the planner's candidate views)."""
+        return sphere_from_manifest(self.manifest)
 
     def view_rotations(self) -> np.ndarray:
         """R_obj_cam (V, 3, 3) of the render cameras."""
@@ -420,27 +426,42 @@ def build_database(
     )
 
 
-def model_from_manifest_entry(o: dict) -> ObjectModel:
-    """Rebuild one object model from its manifest entry, checking its name and mesh hash."""
-    from .models import model_from_entry
-
-    if not o.get("spec"):
-        raise DatabaseError(f"database does not record how to rebuild object {o.get('name')!r}")
-    model = model_from_entry(o["spec"], Path("/"))
-    if model.name != o.get("name"):
-        raise DatabaseError(f"object {o.get('name')!r} is rebuilt under another name, {model.name!r}")
-    if model.mesh_hash != o.get("mesh_hash"):
-        raise DatabaseError(f"mesh of {o['name']!r} ({o.get('source', 'unknown source')}) changed since the "
-                            "database was built (or the database does not record its hash)")
-    return model
-
-
-def models_from_manifest(manifest: dict) -> list[ObjectModel]:
-    """Rebuild the database's object models from their specs, checking the mesh hashes."""
-    return [model_from_manifest_entry(o) for o in manifest["objects"]]
-
-
 def sphere_from_manifest(manifest: dict) -> ViewSphere:
     """Rebuild the view sphere a database was made with."""
     vs = manifest["view_sphere"]
     return make_view_sphere(int(vs["subdivisions"]), str(vs["placement"]))
+
+
+def config_views(defaults: dict) -> int:
+    """The `views` of an objects config's `database` block (320 when absent)."""
+    views = defaults.get("views", 320)
+    if isinstance(views, bool) or not isinstance(views, int) or views < 1:
+        raise ConfigError(f"database.views must be a positive whole number, got {views!r}")
+    return views
+
+
+def settings_from(defaults: dict, overrides: dict | None = None) -> BuildSettings:
+    """Build settings of an objects config's `database` block, with the non-None `overrides` on top."""
+    merged = {**defaults, **{k: v for k, v in (overrides or {}).items() if v is not None}}
+    merged.pop("views", None)
+    return params_from_mapping(BuildSettings, merged, "database")
+
+
+def load_or_build(config: str | Path, out: Path, views: int | None = None, progress: bool = True) -> Database:
+    """The database of an objects config at `out`, rebuilt only when the objects or settings changed."""
+    models, defaults = load_objects_config(config)
+    views = views or config_views(defaults)
+    settings = settings_from(defaults)
+    if out.is_file():
+        try:
+            db = load_database(out)
+            same = [(o["mesh_hash"], o.get("spec")) for o in db.manifest["objects"]] == [
+                (m.mesh_hash, json.loads(json.dumps(m.spec))) for m in models
+            ]
+            if same and db.manifest["settings"] == settings.__dict__ and len(db.directions) == views:
+                return db
+        except FdError:
+            pass
+    db = build_database(models, view_sphere_for_count(views), settings, progress=progress, workers=os.cpu_count() or 1)
+    db.save(out)
+    return db

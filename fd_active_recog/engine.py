@@ -7,24 +7,22 @@ differ only in where images come from and where the requested camera poses go.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .camera import CameraIntrinsics
+from .config import params_from_mapping, read_param_block
 from .database import Database
 from .errors import ConfigError
-from .geometry import make_transform
+from .geometry import make_transform, own_from_centred
 from .hypotheses import HypothesisParams, HypothesisTracker, Observation
 from .models import ObjectModel
-from .nbv import Plan, Planner, PlannerParams, Reachability, camera_pose, scene_sphere
+from .nbv import Plan, Planner, PlannerKind, PlannerParams, Reachability, camera_pose
 from .recognizer import RecognizerParams, SingleViewRecognizer, Timer
 from .refine import ObservedView, RefineParams, refine_pose
-from .yamlfile import params_from_mapping
-
-STOP_REASONS = ("single_hypothesis", "confidence_margin", "max_views", "no_reachable_view", "indistinguishable",
-                "no_object")
-
+from .stop_reasons import SETTLING, StopReason
 
 # Wider single-view candidate sets than for one-shot recognition: the views decide.
 ACTIVE_RECOGNIZER = {"fine_ratio": 6.0, "fine_floor": 0.02, "max_candidates": 20}
@@ -68,6 +66,11 @@ class ActiveParams:
             hypotheses=block(HypothesisParams, "hypotheses"), recognizer=recognizer,
             reachability=Reachability.from_dict, refine=block(RefineParams, "refine"))
 
+    @classmethod
+    def from_file(cls, path: str | Path | None) -> ActiveParams:
+        """From a YAML file such as config/active.yaml (its `active:` block); the defaults for None."""
+        return cls.from_dict(read_param_block(path, "active")) if path else cls()
+
 
 @dataclass
 class Step:
@@ -81,7 +84,7 @@ class Step:
     classes: list[dict]
     plan: Plan | None
     next_view: np.ndarray | None
-    stop_reason: str | None
+    stop_reason: StopReason | None
     timings_ms: dict
 
     def to_json(self) -> dict:
@@ -107,7 +110,7 @@ class Result:
     object: str | None
     score: float | None
     T_world_obj: np.ndarray | None
-    stop_reason: str | None
+    stop_reason: StopReason | None
     steps: list[Step]
     success: bool  # one class left, a clear margin, or only poses of one object no view separates
     refinement: dict | None = None  # silhouette IoU on the seen views before and after refinement
@@ -138,15 +141,15 @@ class Engine:
         self,
         db: Database,
         params: ActiveParams = ActiveParams(),
-        planner: str = "nbv",
+        planner: str = PlannerKind.NBV,
         seed: int = 0,
-        models: list[ObjectModel] | None = None,
+        models: list[ObjectModel | None] | None = None,
     ):
         self.db = db
-        self.models = models  # meshes in database order, for the final pose refinement
+        self.models = models  # meshes in database order (None where missing), for the final pose refinement
         self.params = params
         self.recognizer = SingleViewRecognizer(db, params.recognizer)
-        self.sphere = scene_sphere(db)
+        self.sphere = db.sphere
         self.planner_kind = planner
         self.seed = seed
         self.reset()
@@ -160,7 +163,7 @@ class Engine:
         self.visited: list[np.ndarray] = []
         self.requested: np.ndarray | None = None
         self._next: np.ndarray | None = None
-        self.stop_reason: str | None = None
+        self.stop_reason: StopReason | None = None
         self.seen: list[ObservedView] = []
         self._result: Result | None = None
 
@@ -228,9 +231,9 @@ class Engine:
         if got @ self.requested < np.cos(np.radians(self.reachability.blocked_tolerance_deg)):
             self.reachability.mark_unreachable(self.requested)
 
-    def _decide(self, classes: list, views: int, T_world_cam: np.ndarray) -> tuple[str | None, Plan | None]:
+    def _decide(self, classes: list, views: int, T_world_cam: np.ndarray) -> tuple[StopReason | None, Plan | None]:
         stop, plan = self._stop_or_plan(classes, views, T_world_cam)
-        settled = stop in ("single_hypothesis", "confidence_margin", "indistinguishable")
+        settled = stop in SETTLING
         if settled and views < min(self.params.min_views, self.params.max_views):
             # The identity is settled, but one silhouette fixes depth only through its scale.
             current = T_world_cam[:3, 3] - classes[0][0].centre_world
@@ -239,16 +242,18 @@ class Engine:
                 return None, confirm
         return stop, plan
 
-    def _stop_or_plan(self, classes: list, views: int, T_world_cam: np.ndarray) -> tuple[str | None, Plan | None]:
+    def _stop_or_plan(
+        self, classes: list, views: int, T_world_cam: np.ndarray
+    ) -> tuple[StopReason | None, Plan | None]:
         p = self.params
         if not classes:
-            return ("no_object" if views >= p.max_views or self.centre_estimate() is None else None), None
+            return (StopReason.NO_OBJECT if views >= p.max_views or self.centre_estimate() is None else None), None
         if len(classes) == 1:
-            return "single_hypothesis", None
+            return StopReason.SINGLE_HYPOTHESIS, None
         if classes[1][0].cost - classes[0][0].cost >= p.confidence_margin:
-            return "confidence_margin", None
+            return StopReason.CONFIDENCE_MARGIN, None
         if views >= p.max_views:
-            return "max_views", None
+            return StopReason.MAX_VIEWS, None
         current = T_world_cam[:3, 3] - classes[0][0].centre_world
         # Only the classes that keep the margin rule from firing matter for the next view.
         plausible = [c for c in classes if c[0].cost - classes[0][0].cost < p.confidence_margin]
@@ -256,7 +261,7 @@ class Engine:
         if plan.direction is None:
             return plan.reason, plan
         if plan.separable_pairs == 0:
-            return "indistinguishable", plan
+            return StopReason.INDISTINGUISHABLE, plan
         return None, plan
 
     def next_view(self) -> np.ndarray | None:
@@ -271,11 +276,11 @@ class Engine:
         if not hyps:
             return Result(None, None, None, self.stop_reason, self.steps, False)
         best = hyps[0]
-        centre = np.asarray(self.db.manifest["objects"][best.object_index]["centre"])
+        centre = self.db.centres[best.object_index]
         T_world_centred = make_transform(best.R_world_obj, best.centre_world)
         refined = None
-        if self.params.final_refine and self.models is not None and self.seen:
-            m = self.models[best.object_index]
+        m = self.models[best.object_index] if self.models is not None else None
+        if self.params.final_refine and m is not None and self.seen:
             T_world_centred, before, after = refine_pose(m.vertices, m.faces, T_world_centred, self.seen,
                                                          self.params.refine, closed=m.closed)
             refined = {"iou_before": round(before, 4), "iou_after": round(after, 4)}
@@ -284,12 +289,12 @@ class Engine:
         # Poses of one object that no reachable view can tell apart leave the answer settled: the
         # object is known, and so is its pose up to what the arm could ever check.
         one_object = len({c[0].object for c in plausible}) == 1
-        settled = (len(classes) == 1 or self.stop_reason == "confidence_margin"
-                   or (self.stop_reason == "indistinguishable" and one_object))
+        settled = (len(classes) == 1 or self.stop_reason == StopReason.CONFIDENCE_MARGIN
+                   or (self.stop_reason == StopReason.INDISTINGUISHABLE and one_object))
         self._result = Result(
             best.object,
             best.cost / max(len(best.costs), 1),
-            T_world_centred @ make_transform(np.eye(3), -centre),
+            own_from_centred(T_world_centred, centre),
             self.stop_reason,
             self.steps,
             settled,
@@ -298,7 +303,7 @@ class Engine:
         return self._result
 
 
-def result_document(result: Result, views: list[dict], seconds: float, stop_reason: str | None = None) -> dict:
+def result_document(result: Result, views: list[dict], seconds: float, stop_reason: StopReason | None = None) -> dict:
     """The JSON answer of `~/recognize` and `bag recognize` (schema in the README)."""
     pose = None
     if result.T_world_obj is not None:

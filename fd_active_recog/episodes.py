@@ -9,10 +9,10 @@ import numpy as np
 
 from .camera import CameraIntrinsics
 from .engine import Engine, Result
-from .geometry import invert_transform, make_transform, random_rotation
+from .geometry import invert_transform, make_transform, own_from_centred, random_rotation
 from .models import ObjectModel
 from .nbv import Reachability, camera_pose
-from .render import render_model_silhouette
+from .render import render_model_silhouette, silhouette_iou
 from .scenes import SceneRenderer
 
 
@@ -26,7 +26,7 @@ class Truth:
     @property
     def T_world_obj(self) -> np.ndarray:
         """Pose of the object's own frame."""
-        return self.T_world_centred @ make_transform(np.eye(3), -self.model.centre)
+        return own_from_centred(self.T_world_centred, self.model.centre)
 
 
 class VirtualCamera:
@@ -79,7 +79,7 @@ def held_out_iou(truth: Truth, T_world_obj: np.ndarray, camera: CameraIntrinsics
         T_cam_world = invert_transform(T_world_cam)
         a = render_model_silhouette(m.vertices, m.faces, T_cam_world @ truth.T_world_centred, camera)
         b = render_model_silhouette(m.vertices + m.centre, m.faces, T_cam_world @ T_world_obj, camera)
-        ious.append((a & b).sum() / max((a | b).sum(), 1))
+        ious.append(silhouette_iou(a, b))
     return float(np.mean(ious))
 
 
@@ -129,3 +129,32 @@ def run_episode(engine: Engine, vcam: VirtualCamera, start_direction: np.ndarray
     iou = held_out_iou(truth, result.T_world_obj, vcam.camera, rng) if correct else 0.0
     return EpisodeOutcome(result, truth.model.name, correct, iou, correct and iou >= iou_threshold,
                           time.perf_counter() - t0)
+
+
+def summarise_episodes(outcomes: list[EpisodeOutcome], planner: str) -> dict:
+    """Figures of a set of episodes (the final line of `simulate`)."""
+    views = np.array([o.result.views for o in outcomes])
+    planning = [s.timings_ms["planning"] for o in outcomes for s in o.result.steps if s.plan is not None]
+    step_ms = [s.timings_ms["total"] for o in outcomes for s in o.result.steps]
+    reasons: dict[str, int] = {}
+    for o in outcomes:
+        reasons[str(o.result.stop_reason)] = reasons.get(str(o.result.stop_reason), 0) + 1
+    return {
+        "planner": planner,
+        "trials": len(outcomes),
+        "success_rate": float(np.mean([o.success for o in outcomes])),
+        "object_rate": float(np.mean([o.correct_object for o in outcomes])),
+        "mean_views": float(views.mean()),
+        "p95_views": float(np.percentile(views, 95)),
+        "moves_mean": float((views - 1).mean()),
+        "multi_view_share": float((views > 1).mean()),
+        # Episodes whose first view left object or pose open (the rest only took a confirming view).
+        "ambiguous_first_view_share": float(np.mean([
+            len(o.result.steps) > 1 and not (o.result.steps[0].plan is not None and o.result.steps[0].plan.confirming)
+            for o in outcomes])),
+        "mean_planning_ms": float(np.mean(planning)) if planning else 0.0,
+        "mean_step_ms": float(np.mean(step_ms)),
+        "planning_share": float(np.sum(planning) / max(np.sum(step_ms), 1e-9)),
+        "median_held_out_iou": float(np.median([o.iou for o in outcomes])),
+        "stop_reasons": reasons,
+    }

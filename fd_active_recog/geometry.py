@@ -140,3 +140,42 @@ def poses_close(a: np.ndarray, b: np.ndarray, max_translation: float, max_rotati
     cos = (np.trace(a[:3, :3].T @ b[:3, :3]) - 1.0) / 2.0
     return bool(np.linalg.norm(a[:3, 3] - b[:3, 3]) < max_translation
                 and np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))) < max_rotation_deg)
+
+
+# An object has two frames: its own (the mesh file's, after scale and up-axis) and the centred
+# one (the same axes with the origin at the model centre, `centre` in own coordinates), so
+# T_x_obj = T_x_centred @ T(-centre). These two are the only place that conversion is written.
+def own_from_centred(T_x_centred: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """T_x_obj of the object's own frame from the pose of its centred frame; shapes (..., 4, 4), (..., 3)."""
+    T = np.array(T_x_centred, dtype=float, copy=True)
+    T[..., :3, 3] -= np.einsum("...ij,...j->...i", T[..., :3, :3], np.asarray(centre, dtype=float))
+    return T
+
+
+def centred_from_own(T_x_obj: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """T_x_centred of the centred frame from the pose of the object's own frame (inverse of the above)."""
+    T = np.array(T_x_obj, dtype=float, copy=True)
+    T[..., :3, 3] += np.einsum("...ij,...j->...i", T[..., :3, :3], np.asarray(centre, dtype=float))
+    return T
+
+
+def project_to_rotation(M: np.ndarray) -> np.ndarray:
+    """Nearest rotation(s) to 3x3 matrices M (..., 3, 3) in the Frobenius norm."""
+    U, _, Vt = np.linalg.svd(M)
+    R = U @ Vt
+    flip = np.linalg.det(R) < 0
+    if np.any(flip):
+        U = U.copy()
+        U[..., :, 2] *= np.where(flip, -1.0, 1.0)[..., None]
+        R = U @ Vt
+    return R
+
+
+def chordal_mean(rotations: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Weighted chordal L2 mean of rotation matrices: the weighted sum projected onto SO(3)."""
+    return project_to_rotation(np.einsum("n,nij->ij", weights, rotations))
+
+
+def twist(M: np.ndarray) -> np.ndarray:
+    """Rotation angle about the optical axis of rotation matrices (..., 3, 3)."""
+    return np.arctan2(M[..., 1, 0] - M[..., 0, 1], M[..., 0, 0] + M[..., 1, 1])

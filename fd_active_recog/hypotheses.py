@@ -17,9 +17,19 @@ import numpy as np
 
 from .database import Database
 from .errors import ConfigError
-from .geometry import invert_transform, make_transform, rot_z, rotation_between, rotations_from_z
+from .geometry import (
+    centred_from_own,
+    chordal_mean,
+    invert_transform,
+    make_transform,
+    own_from_centred,
+    rot_z,
+    rotation_between,
+    rotations_from_z,
+    twist,
+)
 from .match import constrained_fit, pose_search
-from .recognizer import Candidate, SceneContour, chordal_mean
+from .recognizer import Candidate, SceneContour
 
 
 @dataclass(frozen=True)
@@ -105,7 +115,7 @@ class Hypothesis:
 
     def T_world_obj(self, centre_offset: np.ndarray) -> np.ndarray:
         """Pose of the object's own frame in the world (`centre_offset` = model centre in that frame)."""
-        return make_transform(self.R_world_obj, self.centre_world - self.R_world_obj @ centre_offset)
+        return own_from_centred(make_transform(self.R_world_obj, self.centre_world), centre_offset)
 
     def to_json(self) -> dict:
         """JSON-ready summary."""
@@ -119,11 +129,6 @@ class Hypothesis:
         }
 
 
-def twist(M: np.ndarray) -> np.ndarray:
-    """Rotation angle about the optical axis of rotation matrices (..., 3, 3)."""
-    return np.arctan2(M[..., 1, 0] - M[..., 0, 1], M[..., 0, 0] + M[..., 1, 1])
-
-
 class HypothesisTracker:
     """Keeps the hypotheses of one episode and the observations they are scored on."""
 
@@ -131,8 +136,8 @@ class HypothesisTracker:
         self.db = db
         self.params = params
         self.R_dbcam_obj = R_dbcam_obj  # (V, 3, 3)
-        self.distance = db.object_distance(np.arange(len(db.object_names)))
-        self.centres = np.array([o["centre"] for o in db.manifest["objects"]])
+        self.distance = db.distances
+        self.centres = db.centres
         self.unit_moduli = db.unit_moduli
         self.observations: list[Observation] = []
         self.hypotheses: list[Hypothesis] = []
@@ -241,9 +246,8 @@ class HypothesisTracker:
             seen.add(c.object_index)
         out = []
         for c in (leaders + rest)[: self.params.new_per_view]:
-            T_world_obj = T_world_cam @ c.T_cam_obj
-            R = T_world_obj[:3, :3]
-            centre = T_world_obj[:3, 3] + R @ self.centres[c.object_index]
+            T_world_centred = centred_from_own(T_world_cam @ c.T_cam_obj, self.centres[c.object_index])
+            R, centre = T_world_centred[:3, :3], T_world_centred[:3, 3]
             ray = centre - T_world_cam[:3, 3]
             out.append(Hypothesis(c.object_index, c.object, R, centre, born=born,
                                   centre_estimates=[(centre, ray / np.linalg.norm(ray))]))

@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import hashlib
+import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from enum import StrEnum
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
-from .errors import ConfigError, MeshError
-from .yamlfile import read_yaml
+from .config import read_yaml
+from .errors import ConfigError, DatabaseError, FdError, MeshError
 
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".dae", ".glb", ".gltf")
 UP_AXES = {
@@ -225,3 +228,53 @@ def load_objects_config(path: str | Path) -> tuple[list[ObjectModel], dict]:
     if dupes:
         raise ConfigError(f"{p}: duplicate object names {dupes}")
     return models, dict(doc.get("database") or {})
+
+
+def model_from_manifest_entry(o: dict) -> ObjectModel:
+    """Rebuild one object model from its database manifest entry, checking its name and mesh hash."""
+    if not o.get("spec"):
+        raise DatabaseError(f"database does not record how to rebuild object {o.get('name')!r}")
+    model = model_from_entry(o["spec"], Path("/"))
+    if model.name != o.get("name"):
+        raise DatabaseError(f"object {o.get('name')!r} is rebuilt under another name, {model.name!r}")
+    if model.mesh_hash != o.get("mesh_hash"):
+        raise DatabaseError(f"mesh of {o['name']!r} ({o.get('source', 'unknown source')}) changed since the "
+                            "database was built (or the database does not record its hash)")
+    return model
+
+
+class OnMissing(StrEnum):
+    """What `rebuild_models` does with an object whose mesh cannot be rebuilt."""
+
+    RAISE = "raise"  # the first such object is an error
+    WARN = "warn"  # None in its place, and one warning naming every such object
+    SKIP = "skip"  # None in its place, silently
+
+
+def warn_on_stderr(message: str) -> None:
+    """The command line's warning format: one line on stderr."""
+    print(f"fd-active-recog: warning: {message}", file=sys.stderr)
+
+
+def rebuild_models(manifest: dict, on_missing: OnMissing = OnMissing.RAISE,
+                   warn: Callable[[str], None] = warn_on_stderr,
+                   consequence: str = "work that needs it goes on without its mesh") -> list[ObjectModel | None]:
+    """The meshes a database records, in database order (mesh hashes checked), each rebuilt once.
+
+    With `on_missing` WARN or SKIP an object that cannot be rebuilt (a mesh moved or changed)
+    leaves None in its place, so that only the work that needs that object does without it; WARN
+    then passes one message, naming every such object and ending with `consequence`, to `warn`.
+    """
+    models: list[ObjectModel | None] = []
+    problems = []
+    for entry in manifest["objects"]:
+        try:
+            models.append(model_from_manifest_entry(entry))
+        except FdError as exc:
+            if on_missing == OnMissing.RAISE:
+                raise
+            models.append(None)
+            problems.append(str(exc))
+    if problems and on_missing == OnMissing.WARN:
+        warn(f"{'; '.join(problems)}; {consequence}")
+    return models

@@ -5,16 +5,17 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .database import Database
+from .config import params_from_mapping
 from .errors import ConfigError
 from .geometry import look_at_rotation, make_transform
 from .hypotheses import Hypothesis, HypothesisTracker, pair_energy
+from .stop_reasons import StopReason
 from .viewsphere import ViewSphere
-from .yamlfile import params_from_mapping
 
 
 def alignment_rotation(n_model: np.ndarray, n_scene: np.ndarray, phi: float) -> np.ndarray:
@@ -126,7 +127,7 @@ class Plan:
     energies: np.ndarray | None  # E^vp over the candidate viewpoints (nbv only), -1 if unreachable
     reachable: int
     planning_ms: float
-    reason: str | None = None  # why no view was chosen
+    reason: StopReason | None = None  # why no view was chosen
     separable_pairs: int = 0  # hypothesis pairs some reachable view can tell apart
     confirming: bool = False  # a view that checks a settled answer (see Planner.confirm)
 
@@ -158,10 +159,16 @@ class PlannerParams:
     confirm_angle_deg: float = 60.0  # a confirming view (see ActiveParams.min_views) this far from the last
 
 
+class PlannerKind(StrEnum):
+    """How the next view is chosen."""
+
+    NBV = "nbv"  # the view of highest energy (18)
+    RANDOM = "random"  # a random reachable view (baseline)
+    FIXED = "fixed"  # scan order: the reachable view farthest from every view seen (baseline)
+
+
 class Planner:
     """Picks the next camera direction: `nbv` (18), `random`, or `fixed` scan order."""
-
-    KINDS = ("nbv", "random", "fixed")
 
     def __init__(
         self,
@@ -171,9 +178,9 @@ class Planner:
         params: PlannerParams = PlannerParams(),
         seed: int = 0,
     ) -> None:
-        if kind not in self.KINDS:
-            raise ConfigError(f"planner must be one of {', '.join(self.KINDS)}, got {kind!r}")
-        self.kind = kind
+        if kind not in set(PlannerKind):
+            raise ConfigError(f"planner must be one of {', '.join(PlannerKind)}, got {kind!r}")
+        self.kind = PlannerKind(kind)
         self.directions = sphere.directions
         self.reachability = reachability
         self.params = params
@@ -198,7 +205,8 @@ class Planner:
         t0 = time.perf_counter()
         cand = self.candidates(visited)
         if len(cand) == 0:
-            return Plan(None, None, None, 0, (time.perf_counter() - t0) * 1e3, "no_reachable_view")
+            return Plan(None, None, None, 0, (time.perf_counter() - t0) * 1e3,
+                        StopReason.NO_REACHABLE_VIEW)
         # Every planner sees the same energies, so the stop rules do not depend on the planner.
         classes = tracker.classes(self.directions) if classes is None else classes
         leaders = [c[0] for c in classes][: self.params.max_pairs_hypotheses]
@@ -216,9 +224,9 @@ class Planner:
 
     def _baseline_pick(self, cand: np.ndarray, visited: list[np.ndarray], current: np.ndarray) -> int | None:
         """The random or fixed-order choice among candidate views; None for `nbv`."""
-        if self.kind == "random":
+        if self.kind == PlannerKind.RANDOM:
             return int(self.rng.choice(cand))
-        if self.kind == "fixed":
+        if self.kind == PlannerKind.FIXED:
             # Scan order: the reachable viewpoint farthest from everything seen so far.
             seen = np.stack(visited) if visited else current[None]
             return int(cand[np.argmin((self.directions[cand] @ seen.T).max(axis=1))])
@@ -234,7 +242,8 @@ class Planner:
         t0 = time.perf_counter()
         cand = self.candidates(visited)
         if len(cand) == 0:
-            return Plan(None, None, None, 0, (time.perf_counter() - t0) * 1e3, "no_reachable_view")
+            return Plan(None, None, None, 0, (time.perf_counter() - t0) * 1e3,
+                        StopReason.NO_REACHABLE_VIEW)
         pick = self._baseline_pick(cand, visited, current)
         if pick is None:
             angle = np.degrees(np.arccos(np.clip(self.directions[cand] @ current, -1.0, 1.0)))
@@ -262,9 +271,3 @@ class Planner:
             return np.zeros(len(directions)), 0
         return pairs[separable].min(axis=0), int(separable.sum())
 
-
-def scene_sphere(db: Database) -> ViewSphere:
-    """The candidate viewpoints of the planner: the database's own tessellation."""
-    from .database import sphere_from_manifest
-
-    return sphere_from_manifest(db.manifest)

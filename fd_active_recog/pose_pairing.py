@@ -9,6 +9,7 @@ tolerance) or, failing that, a pose from a still stretch that brackets its stamp
 from __future__ import annotations
 
 from bisect import bisect_left
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -66,3 +67,16 @@ class PoseHistory:
             return None
         a, b = self.poses[before], self.poses[after]
         return b if poses_close(a, b, self.still_translation, self.still_rotation_deg) else None
+
+
+def still_runs(poses: Sequence[np.ndarray], translation: float = STILL_TRANSLATION,
+               rotation_deg: float = STILL_ROTATION_DEG) -> list[int]:
+    """For each pose of a stream, the number of consecutive poses ending with it between which the
+    camera stood still (`poses_close`): 1 where it had just moved, and for the first pose.
+
+    The recognizer node and bag replay both judge "the arm has arrived" by this count.
+    """
+    runs: list[int] = []
+    for k, T in enumerate(poses):
+        runs.append(runs[-1] + 1 if k and poses_close(poses[k - 1], T, translation, rotation_deg) else 1)
+    return runs

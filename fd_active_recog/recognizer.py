@@ -4,20 +4,21 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import cv2
 import numpy as np
 
 from .camera import CameraIntrinsics
+from .config import params_from_mapping, read_param_block
 from .contour import ContourResult, SegmentationParams, extract_contour, resample_closed
 from .database import Database
 from .descriptors import fourier_descriptors, modulus_features
 from .errors import ConfigError, ImageError
-from .geometry import rot_z, rotation_between, rotations_from_z
+from .geometry import own_from_centred, project_to_rotation, rot_z, rotation_between, rotations_from_z
 from .match import discriminate, identify, pose_search
 from .models import ObjectModel
 from .verify import VerifyParams, fit_objects
-from .yamlfile import params_from_mapping
 
 
 @dataclass(frozen=True)
@@ -61,6 +62,11 @@ class RecognizerParams:
             # `verify: false` is the short form of `verify: {enabled: false}`.
             verify=lambda d: VerifyParams(enabled=d) if isinstance(d, bool)
             else params_from_mapping(VerifyParams, d, "recognizer.verify"))
+
+    @classmethod
+    def from_file(cls, path: str | Path | None) -> RecognizerParams:
+        """From a YAML file (its `recognizer:` block, or a bare mapping); the defaults for None."""
+        return cls.from_dict(read_param_block(path, "recognizer")) if path else cls()
 
 
 @dataclass
@@ -170,23 +176,6 @@ def scene_contour(polygon_px: np.ndarray, camera: CameraIntrinsics, n: int) -> S
     return SceneContour(fourier_descriptors(resample_closed(xy_v, n)), R_cam_vcam)
 
 
-def project_to_rotation(M: np.ndarray) -> np.ndarray:
-    """Nearest rotation(s) to 3x3 matrices M (..., 3, 3) in the Frobenius norm."""
-    U, _, Vt = np.linalg.svd(M)
-    R = U @ Vt
-    flip = np.linalg.det(R) < 0
-    if np.any(flip):
-        U = U.copy()
-        U[..., :, 2] *= np.where(flip, -1.0, 1.0)[..., None]
-        R = U @ Vt
-    return R
-
-
-def chordal_mean(rotations: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """Weighted chordal L2 mean of rotation matrices: the weighted sum projected onto SO(3)."""
-    return project_to_rotation(np.einsum("n,nij->ij", weights, rotations))
-
-
 def full_search_params(params: RecognizerParams) -> RecognizerParams:
     """The search a verified view gets: the whole database (no clusters), twice the views per
     object and twice the pose candidates, no verification of its own."""
@@ -217,8 +206,8 @@ class SingleViewRecognizer:
             if models is not None and v.enabled and v.full_search else None
         self.k_index = db.k_index
         self.R_dbcam_obj = np.transpose(db.view_rotations(), (0, 2, 1))  # (V, 3, 3)
-        self.distance = db.object_distance(np.arange(len(db.object_names)))
-        self.centres = np.array([o["centre"] for o in db.manifest["objects"]])
+        self.distance = db.distances
+        self.centres = db.centres
 
     def recognize(
         self, image: np.ndarray, camera: CameraIntrinsics, distance: float | None = None
@@ -469,12 +458,11 @@ class SingleViewRecognizer:
         R_vcam_lcam = rotations_from_z(rays)
         R = R_cam_vcam @ R_vcam_lcam @ R_vcam_obj
         t = (depth[:, None] * rays) @ R_cam_vcam.T
-        T = np.zeros((len(obj), 4, 4))
-        T[:, 3, 3] = 1.0
-        T[:, :3, :3] = R
-        # Own frame = centred frame shifted by the centre: T_cam_obj = T_cam_centred @ T(-centre).
-        T[:, :3, 3] = t - np.einsum("mij,mj->mi", R, self.centres[obj])
-        return T
+        T_cam_centred = np.zeros((len(obj), 4, 4))
+        T_cam_centred[:, 3, 3] = 1.0
+        T_cam_centred[:, :3, :3] = R
+        T_cam_centred[:, :3, 3] = t
+        return own_from_centred(T_cam_centred, self.centres[obj])
 
     def _ambiguous(self, candidates: list[Candidate]) -> bool:
         if len({c.object for c in candidates}) > 1:

@@ -4,6 +4,7 @@ the model with every view seen in the episode. The database's viewpoints are dis
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -11,7 +12,7 @@ from scipy.spatial.transform import Rotation
 
 from .camera import CameraIntrinsics
 from .geometry import invert_transform, make_transform
-from .render import render_model_silhouette
+from .render import render_model_silhouette, silhouette_iou
 
 
 @dataclass(frozen=True)
@@ -31,11 +32,6 @@ class ObservedView:
     mask: np.ndarray
     camera: CameraIntrinsics
     T_world_cam: np.ndarray
-
-
-def silhouette_iou(a: np.ndarray, b: np.ndarray) -> float:
-    """Intersection over union of two binary masks (0 when both are empty)."""
-    return np.count_nonzero(a & b) / max(np.count_nonzero(a | b), 1)
 
 
 def mean_iou(
@@ -76,23 +72,49 @@ def refine_pose(
     def place(T: np.ndarray) -> np.ndarray:
         return T if distance is None else keep_distance(T, views[0].T_world_cam, distance)
 
-    best_T = place(T_world_centred.copy())
-    best = before = mean_iou(vertices, faces, best_T, views, closed)
-    rot, trans = np.radians(params.rotation_step_deg), params.translation_step
-    evaluations = 1
-    for _ in range(params.levels):
-        improved = True
-        while improved and evaluations < params.max_evaluations:
-            improved = False
-            for axis in range(6):
-                for sign in (1.0, -1.0):
-                    delta = np.zeros(6)
-                    delta[axis] = sign * (rot if axis < 3 else trans)
-                    R = Rotation.from_rotvec(delta[:3]).as_matrix() @ best_T[:3, :3]
-                    T = place(make_transform(R, best_T[:3, 3] + delta[3:]))
-                    score = mean_iou(vertices, faces, T, views, closed)
-                    evaluations += 1
-                    if score > best + 1e-6:
-                        best, best_T, improved = score, T, True
-        rot, trans = rot / 2, trans / 2
+    def move(T: np.ndarray, k: int, shrink: float) -> np.ndarray:
+        delta = np.zeros(6)
+        delta[k // 2] = (1.0 if k % 2 == 0 else -1.0) * shrink * (rot if k < 6 else params.translation_step)
+        R = Rotation.from_rotvec(delta[:3]).as_matrix() @ T[:3, :3]
+        return place(make_transform(R, T[:3, 3] + delta[3:]))
+
+    rot = np.radians(params.rotation_step_deg)
+    start = place(T_world_centred.copy())
+    before = mean_iou(vertices, faces, start, views, closed)
+    best_T, best = pattern_search(start, before, 12, move, lambda T: mean_iou(vertices, faces, T, views, closed),
+                                  params.levels, params.max_evaluations - 1)
     return best_T, before, best
+
+
+def pattern_search(
+    start: np.ndarray,
+    start_score: float,
+    n_moves: int,
+    move: Callable[[np.ndarray, int, float], np.ndarray],
+    score: Callable[[np.ndarray], float],
+    levels: int,
+    max_trials: int,
+) -> tuple[np.ndarray, float]:
+    """(best point, its score) of a step-halving pattern search that maximises `score`.
+
+    `move(x, k, shrink)` is the k-th of `n_moves` trial points around x at the first step times
+    `shrink`. Every improving trial is taken at once; a sweep that improves nothing halves the
+    step, `levels` times. The search never scores more than `max_trials` trials: a budget that
+    makes its cost, and so its result, independent of the machine's speed.
+    """
+    best_x, best = start, start_score
+    trials = 0
+    for level in range(levels):
+        shrink = 0.5**level
+        improved = True
+        while improved:
+            improved = False
+            for k in range(n_moves):
+                if trials >= max_trials:
+                    return best_x, best
+                x = move(best_x, k, shrink)
+                value = score(x)
+                trials += 1
+                if value > best + 1e-6:
+                    best, best_x, improved = value, x, True
+    return best_x, best

@@ -145,6 +145,11 @@ def render_model_silhouette(
     return rasterize_silhouette(transform_points(T_cam_obj, vertices), faces, camera, closed)
 
 
+def silhouette_iou(a: np.ndarray, b: np.ndarray) -> float:
+    """Intersection over union of two binary masks (0 when both are empty)."""
+    return np.count_nonzero(a & b) / max(np.count_nonzero(a | b), 1)
+
+
 def ensure_gl_platform() -> None:
     """Pick a headless OpenGL platform for pyrender before it is imported (EGL, else OSMesa)."""
     if "PYOPENGL_PLATFORM" not in os.environ:

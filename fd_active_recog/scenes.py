@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .camera import CameraIntrinsics
-from .geometry import make_transform, random_rotation
+from .geometry import make_transform, own_from_centred, random_rotation
 from .models import ObjectModel
 from .render import ShadedRenderer
 
@@ -67,5 +67,5 @@ class SceneRenderer:
         if noise_sigma > 0:
             img += rng.normal(0.0, noise_sigma, img.shape).astype(np.float32)
         image = np.clip(img, 0, 255).astype(np.uint8)
-        T_cam_obj = T_cam_centred @ make_transform(np.eye(3), -model.centre)
+        T_cam_obj = own_from_centred(T_cam_centred, model.centre)
         return SceneImage(image, view.mask, T_cam_obj, T_cam_centred, model.name)

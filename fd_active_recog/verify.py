@@ -28,10 +28,10 @@ from scipy.spatial.transform import Rotation
 
 from .camera import CameraIntrinsics
 from .errors import ConfigError
-from .geometry import make_transform
+from .geometry import centred_from_own, make_transform, own_from_centred
 from .models import ObjectModel
-from .refine import ObservedView, RefineParams, keep_distance, refine_pose, silhouette_iou
-from .render import render_model_silhouette
+from .refine import ObservedView, RefineParams, keep_distance, pattern_search, refine_pose
+from .render import render_model_silhouette, silhouette_iou
 
 
 @dataclass(frozen=True)
@@ -56,8 +56,8 @@ class VerifyParams:
     translation_step: float = 0.05
     coarse_levels: int = 3
     fine_levels: int = 2
-    # Silhouette renders per fit and stage (a coarse trial takes two; the 6-DoF search checks
-    # once per sweep of 12 trials, so it may go over by up to 11).
+    # Silhouette renders per fit and stage, never exceeded (a coarse trial takes two, a 6-DoF
+    # trial one).
     max_evaluations: int = 150
     tie_iou: float = 0.002  # another object's fit must overlap better than the descriptors' choice by more
     distinct_deg: float = 20.0  # starting poses of one object differ by at least this rotation
@@ -186,23 +186,17 @@ class MomentMatchedFit:
         with its matched translation; the step halves when no move improves, and the search stops
         when it has rendered `max_renders` silhouettes."""
         self.renders = 0
-        best_T = self.matched(T_cam_centred)
-        best = self.iou(best_T)
+        start = self.matched(T_cam_centred)
+        start_iou = self.iou(start)
         step = np.radians(rotation_step_deg)
-        for _ in range(levels):
-            improved = True
-            while improved:
-                improved = False
-                for direction in ROTATION_MOVES:
-                    if self.renders + 2 > max_renders:  # a trial renders twice
-                        return best_T, best
-                    R = Rotation.from_rotvec(step * direction).as_matrix() @ best_T[:3, :3]
-                    T = self.matched(make_transform(R, best_T[:3, 3]))
-                    score = self.iou(T)
-                    if score > best + 1e-6:
-                        best, best_T, improved = score, T, True
-            step /= 2
-        return best_T, best
+
+        def move(T: np.ndarray, k: int, shrink: float) -> np.ndarray:
+            R = Rotation.from_rotvec(step * shrink * ROTATION_MOVES[k]).as_matrix() @ T[:3, :3]
+            return self.matched(make_transform(R, T[:3, 3]))
+
+        # A trial renders twice: once to match the moments, once to score.
+        return pattern_search(start, start_iou, len(ROTATION_MOVES), move, self.iou, levels,
+                              (max_renders - self.renders) // 2)
 
 
 def distinct_poses(poses: list[np.ndarray], count: int, min_angle_deg: float,
@@ -234,8 +228,7 @@ def distinct_starts(search: MomentMatchedFit, poses: list[np.ndarray],
     start's translation: symmetric copies can arrive with translations a few mm apart, which
     would part silhouettes that the rotations alone make equal.
     """
-    shift = make_transform(np.eye(3), search.model.centre)
-    start = cache(lambda k: search.matched(poses[k] @ shift))
+    start = cache(lambda k: search.matched(centred_from_own(poses[k], search.model.centre)))
     probes = cache(lambda k: search.probe_silhouettes(make_transform(start(k)[:3, :3], start(0)[:3, 3])))
 
     def same(a: int, b: int) -> bool:
@@ -298,5 +291,5 @@ def fit_objects(
         # A fit only a hair better is a tie (cube and box seen end-on), and ties keep the descriptors' choice.
         ranked.insert(0, ranked.pop(leader))
     for f in ranked:
-        f.T_cam_obj = f.T_cam_obj @ make_transform(np.eye(3), -models[f.object_index].centre)
+        f.T_cam_obj = own_from_centred(f.T_cam_obj, models[f.object_index].centre)
     return ranked

@@ -17,13 +17,13 @@ import numpy as np
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from fd_active_recog.geometry import make_transform, rot_z
+from fd_active_recog.config import finite_vector, nonzero_vector, positive
+from fd_active_recog.geometry import make_transform, own_from_centred, rot_z
 from fd_active_recog.nbv import camera_pose
 from fd_active_recog.ros.camera_source import CameraSourceNode
 from fd_active_recog.ros.node_main import Param, spin_node
 from fd_active_recog.ros.qos import COMMAND
 from fd_active_recog.viewsphere import view_sphere_for_count
-from fd_active_recog.yamlfile import finite_vector, nonzero_vector, positive
 
 
 def segmentation_iou(frame) -> float:
@@ -31,14 +31,14 @@ def segmentation_iou(frame) -> float:
     import cv2
 
     from fd_active_recog.contour import extract_contour
+    from fd_active_recog.render import silhouette_iou
 
     contour = extract_contour(frame.rgb)
     if contour.polygon is None:
         return 0.0
     filled = np.zeros_like(frame.object_mask)
     cv2.fillPoly(filled, [np.round(contour.polygon).astype(np.int32)], 1)
-    truth = frame.object_mask.astype(bool)
-    return float((filled.astype(bool) & truth).sum() / max((filled.astype(bool) | truth).sum(), 1))
+    return float(silhouette_iou(filled.astype(bool), frame.object_mask.astype(bool)))
 
 
 def resting_pose(model, rng: np.random.Generator, yaw: float | None = None) -> np.ndarray:
@@ -103,7 +103,7 @@ class SimArmNode(CameraSourceNode):
                 scene.set_joints(scene.q)
             period = 1.0 / float(self.param("rate"))
             names = [f"joint_{i + 1}" for i in range(6)]
-            truth = self.T_world_centred @ make_transform(np.eye(3), -self.model.centre)
+            truth = own_from_centred(self.T_world_centred, self.model.centre)
             while self.running:
                 t0 = time.monotonic()
                 request = self.take_request()

@@ -13,7 +13,15 @@ from fd_active_recog.errors import ConfigError
 from fd_active_recog.geometry import look_at_rotation, make_transform, rotation_between
 from fd_active_recog.hypotheses import Hypothesis, HypothesisParams, HypothesisTracker, pair_energy
 from fd_active_recog.models import load_mesh_model, model_from_entry, resolve_mesh_path
-from fd_active_recog.nbv import Planner, PlannerParams, Reachability, align_sphere, alignment_rotation, camera_pose
+from fd_active_recog.nbv import (
+    Planner,
+    PlannerKind,
+    PlannerParams,
+    Reachability,
+    align_sphere,
+    alignment_rotation,
+    camera_pose,
+)
 from fd_active_recog.viewsphere import view_sphere_for_count
 
 
@@ -191,7 +199,7 @@ def test_the_confirming_view_is_reachable_and_at_the_set_angle():
     sphere = view_sphere_for_count(320)
     reach = Reachability(elevation_min_deg=10, elevation_max_deg=85)
     current = np.array([0.0, 0.6, 0.8])
-    for kind in Planner.KINDS:
+    for kind in PlannerKind:
         plan = Planner(kind, sphere, reach).confirm([current], current)
         assert reach.mask(plan.direction[None])[0]
     d = Planner("nbv", sphere, reach, PlannerParams(confirm_angle_deg=40.0)).confirm([current], current).direction

@@ -20,10 +20,11 @@ from test_ros_nodes import (  # noqa: F401  (the shared `world` fixture too)
 from fd_active_recog.bags import SegmentedBagWriter, bag_info, read_frames, recognize_bag, typestore
 from fd_active_recog.camera import intrinsics_for_fov
 from fd_active_recog.cli import main
-from fd_active_recog.database import load_database, models_from_manifest
+from fd_active_recog.database import load_database
 from fd_active_recog.engine import Engine
 from fd_active_recog.errors import BagError
 from fd_active_recog.geometry import rotation_angle_deg
+from fd_active_recog.models import rebuild_models
 from fd_active_recog.nbv import camera_pose
 
 
@@ -95,7 +96,7 @@ def synthetic_bag(path, storage="mcap", compressed=False, segment_seconds=60.0, 
 @pytest.fixture(scope="module")
 def bunny_db(world):  # noqa: F811
     db = load_database(world / "db.npz")
-    return db, models_from_manifest(db.manifest)
+    return db, rebuild_models(db.manifest)
 
 
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])

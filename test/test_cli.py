@@ -136,17 +136,17 @@ def test_help_of_every_command():
 
 
 def test_parameter_file_matches_the_defaults_and_bad_keys_fail(tmp_path):
-    from fd_active_recog.cli import load_recognizer_params
+
     from fd_active_recog.errors import ConfigError
     from fd_active_recog.recognizer import RecognizerParams
 
-    assert load_recognizer_params("config/recognizer.yaml") == RecognizerParams()
+    assert RecognizerParams.from_file("config/recognizer.yaml") == RecognizerParams()
     (tmp_path / "p.yaml").write_text("recognizer: {fine_ratio: 0.5}")
     with pytest.raises(ConfigError):
-        load_recognizer_params(str(tmp_path / "p.yaml"))
+        RecognizerParams.from_file(str(tmp_path / "p.yaml"))
     (tmp_path / "q.yaml").write_text("recognizer: {no_such_key: 1}")
     with pytest.raises(ConfigError, match="unknown"):
-        load_recognizer_params(str(tmp_path / "q.yaml"))
+        RecognizerParams.from_file(str(tmp_path / "q.yaml"))
     # Wrongly typed values name the key instead of failing deep inside numpy.
     for text, key in [("{epsilon: abc}", "epsilon"), ("{fine_ratio: .nan}", "fine_ratio"),
                       ("{max_candidates: 2.5}", "max_candidates"), ("{refine: 1}", "refine"),
@@ -154,15 +154,15 @@ def test_parameter_file_matches_the_defaults_and_bad_keys_fail(tmp_path):
                       ("{segmentation: 5}", "segmentation"), ("{segmentation: {bogus: 1}}", "bogus")]:
         (tmp_path / "t.yaml").write_text(f"recognizer: {text}")
         with pytest.raises(ConfigError, match=key):
-            load_recognizer_params(str(tmp_path / "t.yaml"))
-    from fd_active_recog.cli import load_active_params
+            RecognizerParams.from_file(str(tmp_path / "t.yaml"))
+    from fd_active_recog.engine import ActiveParams
 
     for text, key in [("{max_views: two}", "max_views"), ("{planner: {min_energy: x}}", "min_energy"),
                       ("{reachability: {table: [[1, 0]]}}", "reachability"), ("{recognizer: 3}", "recognizer"),
                       ("{reachability: {blocked: [1, 2]}}", "reachability")]:
         (tmp_path / "a.yaml").write_text(f"active: {text}")
         with pytest.raises(ConfigError, match=key):
-            load_active_params(str(tmp_path / "a.yaml"))
+            ActiveParams.from_file(str(tmp_path / "a.yaml"))
 
 
 def test_simulate_prints_a_final_summary_line(workspace, capsys):

@@ -187,13 +187,12 @@ def test_recluster_keeps_every_view(small_db):
 def test_models_are_rebuilt_from_the_manifest(small_db, models, tmp_path):
     import trimesh
 
-    from fd_active_recog.database import models_from_manifest
-    from fd_active_recog.models import load_mesh_model
+    from fd_active_recog.models import load_mesh_model, rebuild_models
 
-    rebuilt = models_from_manifest(small_db.manifest)
+    rebuilt = rebuild_models(small_db.manifest)
     assert [m.mesh_hash for m in rebuilt] == [m.mesh_hash for m in models]
     trimesh.creation.box(extents=[0.1, 0.1, 0.1]).export(tmp_path / "box.stl")
     db = build_database([load_mesh_model(tmp_path / "box.stl")], view_sphere_for_count(20), progress=False)
     trimesh.creation.box(extents=[0.2, 0.1, 0.1]).export(tmp_path / "box.stl")
     with pytest.raises(DatabaseError, match="changed"):
-        models_from_manifest(db.manifest)
+        rebuild_models(db.manifest)

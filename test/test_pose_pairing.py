@@ -63,9 +63,9 @@ def test_node_parameter_rules_never_raise():
     """A rule that cannot read a value (a list of strings for a position) is a refusal, not a crash."""
     import pytest
 
+    from fd_active_recog.config import finite_vector, positive
     from fd_active_recog.errors import ConfigError
     from fd_active_recog.ros.node_main import Param, checked_parameter
-    from fd_active_recog.yamlfile import finite_vector, positive
 
     spec = {"base_xy": Param([-0.5, 0.0], finite_vector(2), "two numbers"), "timeout": Param(5.0, positive, "> 0")}
     for name, value in (("base_xy", ["a", "b"]), ("base_xy", [True, False]), ("base_xy", [1.0]),

@@ -7,13 +7,9 @@ from fd_active_recog.database import BuildSettings, build_database
 from fd_active_recog.geometry import make_transform, rot_z, rotation_angle_deg
 from fd_active_recog.models import build_model, make_primitive
 from fd_active_recog.recognizer import RecognizerParams, SingleViewRecognizer
-from fd_active_recog.render import render_model_silhouette
+from fd_active_recog.render import render_model_silhouette, silhouette_iou
 from fd_active_recog.scenes import SceneRenderer, random_pose
 from fd_active_recog.viewsphere import view_sphere_for_count
-
-
-def iou(a, b):
-    return (a & b).sum() / max((a | b).sum(), 1)
 
 
 def test_exact_database_view_gives_exact_pose(small_db, models, camera):
@@ -49,7 +45,7 @@ def test_off_grid_rendered_scenes_are_recognised(small_db, models, camera):
             assert m.name in result.objects
             c = next(c for c in result.candidates if c.object == m.name)
             est = render_model_silhouette(m.vertices + m.centre, m.faces, c.T_cam_obj, camera)
-            ious.append(iou(est, scene.mask))
+            ious.append(silhouette_iou(est, scene.mask))
             assert set(result.timings_ms) >= {"contour", "descriptors", "identification", "pose", "total"}
     assert right / n >= 0.9
     assert np.median(ious) >= 0.93

@@ -5,11 +5,7 @@ import pytest
 
 from fd_active_recog.geometry import make_transform, random_rotation
 from fd_active_recog.models import build_model, make_primitive
-from fd_active_recog.render import ShadedRenderer, rasterize_silhouette, render_model_silhouette
-
-
-def iou(a, b):
-    return (a & b).sum() / max((a | b).sum(), 1)
+from fd_active_recog.render import ShadedRenderer, rasterize_silhouette, render_model_silhouette, silhouette_iou
 
 
 def test_rasteriser_agrees_with_pyrender(models, camera, rng):
@@ -20,7 +16,7 @@ def test_rasteriser_agrees_with_pyrender(models, camera, rng):
             T = make_transform(random_rotation(rng), [rng.uniform(-0.05, 0.05), rng.uniform(-0.04, 0.04), 0.4])
             ours = render_model_silhouette(model.vertices, model.faces, T, camera)
             theirs = renderer.render(model.vertices, model.faces, T).mask
-            scores.append(iou(ours, theirs))
+            scores.append(silhouette_iou(ours, theirs))
     assert min(scores) >= 0.98, scores
 
 

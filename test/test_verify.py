@@ -18,8 +18,8 @@ from fd_active_recog.errors import ConfigError, ImageError
 from fd_active_recog.geometry import make_transform
 from fd_active_recog.models import build_model, make_primitive
 from fd_active_recog.recognizer import RecognizerParams, SingleViewRecognizer, full_search_params
-from fd_active_recog.refine import ObservedView, RefineParams, keep_distance, refine_pose, silhouette_iou
-from fd_active_recog.render import render_model_silhouette
+from fd_active_recog.refine import ObservedView, RefineParams, keep_distance, refine_pose
+from fd_active_recog.render import render_model_silhouette, silhouette_iou
 from fd_active_recog.scenes import SceneRenderer, random_pose
 from fd_active_recog.verify import (
     MomentMatchedFit,

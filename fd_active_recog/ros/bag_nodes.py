@@ -156,13 +156,33 @@ def play(path: str, rate: float = 1.0, start_offset: float = 0.0, loop: bool = F
             "timing_error_ms_p95": lateness_ms[int(0.95 * (len(lateness_ms) - 1))]}
 
 
+def record_command(args) -> dict:
+    """`bag record` with parsed options (see `arguments.add_record_arguments`): the bag and its counts."""
+    out = args.out or time.strftime("fd_bag_%Y%m%d_%H%M%S")
+    counts = record(out, parse_topics(args.topics), args.storage, args.segment_seconds, args.duration, args.reliable)
+    return {"bag": out, "messages": counts}
+
+
 def recorder_main(args: list[str] | None = None) -> int:
-    """`ros2 run fd_active_recog bag_recorder`: same as `fd-active-recog bag record`."""
+    """`ros2 run fd_active_recog bag_recorder`: the same as `fd-active-recog bag record`."""
+    import json
     import sys
 
     from rclpy.utilities import remove_ros_args
 
-    from ..cli import main as cli_main
+    from ..arguments import RECORD_HELP, OneLineParser, add_record_arguments
+    from ..errors import FdError
 
     # A console script is called without arguments: they are on sys.argv (ROS arguments removed).
-    return cli_main(["bag", "record", *(args if args is not None else remove_ros_args(sys.argv)[1:])])
+    argv = args if args is not None else remove_ros_args(sys.argv)[1:]
+    parser = add_record_arguments(OneLineParser(prog="fd-active-recog bag record", description=RECORD_HELP))
+    try:
+        parsed = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, or a usage error already printed as one line
+        return int(exc.code or 0)
+    try:
+        print(json.dumps(record_command(parsed)))
+    except FdError as exc:
+        print(f"fd-active-recog: error: {exc}", file=sys.stderr)
+        return 2
+    return 0

@@ -13,10 +13,10 @@ from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 
 from ..camera import intrinsics_for_fov
-from ..cli import default_config_path
+from ..config import non_negative
 from ..errors import ConfigError
 from ..models import ObjectModel, load_objects_config
-from ..yamlfile import non_negative
+from ..paths import default_config_path
 from .conversions import array_to_image, intrinsics_to_camera_info, pose_stamped, pose_to_matrix
 from .node_main import Param, checked_parameter, declare_checked
 from .qos import COMMAND, SENSOR

@@ -11,8 +11,8 @@ import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 
+from ..config import checked_value
 from ..errors import ConfigError, FdError
-from ..yamlfile import checked_value
 
 
 @dataclass(frozen=True)
@@ -91,7 +91,7 @@ def child_ros_env(domain: int) -> dict:
     """Environment for a node process on loopback DDS in its own domain, with fast discovery."""
     import os
 
-    from ..cli import installed_config
+    from ..paths import installed_config
 
     profile = installed_config("fastdds_fast_discovery.xml")
     env = dict(os.environ)

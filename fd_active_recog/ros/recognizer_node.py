@@ -19,13 +19,20 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ..database import load_database, models_from_manifest
-from ..engine import Engine, result_document
+from ..config import non_negative, positive
+from ..database import load_database
+from ..engine import ActiveParams, Engine, result_document
 from ..errors import FdError
-from ..geometry import poses_close
-from ..nbv import Planner
-from ..pose_pairing import PAIR_TOLERANCE_S, PAIR_WINDOW_S, STILL_ROTATION_DEG, STILL_TRANSLATION, PoseHistory
-from ..yamlfile import non_negative, positive
+from ..models import OnMissing, rebuild_models
+from ..nbv import PlannerKind
+from ..pose_pairing import (
+    PAIR_TOLERANCE_S,
+    PAIR_WINDOW_S,
+    STILL_ROTATION_DEG,
+    STILL_TRANSLATION,
+    PoseHistory,
+    still_runs,
+)
 from .conversions import (
     array_to_image,
     camera_info_to_intrinsics,
@@ -46,7 +53,7 @@ class EpisodeError(Exception):
 PARAMETERS = {
     "database": Param("", description="database file from fd-active-recog build-db"),
     "params_file": Param("", description="active-recognition parameter YAML (config/active.yaml)"),
-    "planner": Param("nbv", lambda v: v in Planner.KINDS, "one of " + ", ".join(Planner.KINDS)),
+    "planner": Param(str(PlannerKind.NBV), lambda v: v in set(PlannerKind), "one of " + ", ".join(PlannerKind)),
     "seed": Param(0, lambda v: v >= 0, "an integer >= 0"),
     "world_frame": Param("world", bool, "a frame name"),
     "image_timeout": Param(5.0, positive, "positive (seconds)", "s to wait for the first (image, pose) pair"),
@@ -160,9 +167,7 @@ class RecognizerNode(Node):
             while True:
                 pairs = self._pairs_after(after_ns)
                 # camera_info can arrive just after the first image of the same stamp.
-                run = 1 if pairs else 0
-                for (_, _, a, _), (_, _, b, _) in zip(pairs[:-1], pairs[1:], strict=False):
-                    run = run + 1 if poses_close(a, b, max_t, max_r) else 1
+                run = still_runs([T for _, _, T, _ in pairs], max_t, max_r)[-1] if pairs else 0
                 if run >= need and self._camera_info is not None:
                     return pairs[-1]
                 remaining = deadline - time.monotonic()
@@ -179,8 +184,6 @@ class RecognizerNode(Node):
 
     # -- episode ----------------------------------------------------------------------------
     def _get_engine(self) -> Engine:
-        from ..cli import load_active_params
-
         path = str(self._param("database"))
         if not path:
             raise EpisodeError("parameter 'database' is not set")
@@ -190,13 +193,11 @@ class RecognizerNode(Node):
         key = (path, p.stat().st_mtime if p.exists() else None, params_file, planner)
         if self._engine is None or key != self._engine_key:
             db = load_database(path)
-            params = load_active_params(params_file)
+            params = ActiveParams.from_file(params_file)
             models = None
             if bool(self._param("refine_pose")):
-                try:
-                    models = models_from_manifest(db.manifest)
-                except FdError as exc:
-                    self.get_logger().warn(f"final pose refinement off: {exc}")
+                models = rebuild_models(db.manifest, OnMissing.WARN, self.get_logger().warn,
+                                        "the final pose of that object is not refined")
             self._engine = Engine(db, params, planner, int(self._param("seed")), models)
             self._engine_key = key
         return self._engine
@@ -299,9 +300,9 @@ def debug_overlay(image: np.ndarray, engine: Engine, img_msg: Image) -> Image:
         return array_to_image(canvas, "rgb8", img_msg.header.frame_id, img_msg.header.stamp)
     view = engine.seen[-1]
     masks = [(view.mask, (0, 255, 0))]
-    if engine.models is not None and engine.tracker.hypotheses:
-        best = engine.tracker.hypotheses[0]
-        m = engine.models[best.object_index]
+    best = engine.tracker.hypotheses[0] if engine.tracker.hypotheses else None
+    m = engine.models[best.object_index] if best is not None and engine.models is not None else None
+    if m is not None:
         T_cam = invert_transform(view.T_world_cam) @ make_transform(best.R_world_obj, best.centre_world)
         masks.append((render_model_silhouette(m.vertices, m.faces, T_cam, view.camera), (255, 0, 0)))
     for mask, colour in masks:

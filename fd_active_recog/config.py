@@ -40,6 +40,14 @@ def read_yaml(path: str | Path, error: type[FdError], what: str) -> Any:
     return docs[0] if docs else None
 
 
+def read_param_block(path: str | Path, block: str) -> Any:
+    """The `block:` mapping of a parameter YAML file (or the whole file when it has no such key)."""
+    doc = read_yaml(path, ConfigError, "parameter file") or {}
+    if not isinstance(doc, dict):
+        raise ConfigError(f"parameter file {path} must hold a mapping")
+    return doc.get(block, doc)
+
+
 def params_from_mapping(cls: type, doc: Any, where: str, **nested: Callable[[Any], Any]) -> Any:
     """A parameter dataclass from a parsed mapping, every value checked against its default's type.
 
