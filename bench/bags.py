@@ -23,11 +23,11 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 BIN = Path(sys.executable).parent
 
-from fd_active_recog.bags import bag_info, read_frames  # noqa: E402
-from fd_active_recog.database import load_or_build  # noqa: E402
+from fd_active_recog.io.bags import bag_info, read_frames  # noqa: E402
 from fd_active_recog.paths import cache_dir, default_config_path  # noqa: E402
-from fd_active_recog.recognizer import SingleViewRecognizer  # noqa: E402
 from fd_active_recog.ros.node_main import child_ros_env  # noqa: E402
+from fd_active_recog.silhouette.database import load_or_build  # noqa: E402
+from fd_active_recog.silhouette.recognizer import SingleViewRecognizer  # noqa: E402
 
 
 def main() -> None:

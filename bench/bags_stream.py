@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from fd_active_recog.bags import SegmentedBagWriter, typestore
-from fd_active_recog.camera import intrinsics_for_fov
-from fd_active_recog.episodes import random_truth
-from fd_active_recog.models import rebuild_models
-from fd_active_recog.scenes import SceneRenderer, random_pose
+from fd_active_recog.active.episodes import random_truth
+from fd_active_recog.geometry.camera import intrinsics_for_fov
+from fd_active_recog.io.bags import SegmentedBagWriter, typestore
+from fd_active_recog.objects.models import rebuild_models
+from fd_active_recog.objects.scenes import SceneRenderer, random_pose
 
 
 def write_stream(path, db, frames: int = 100) -> None:

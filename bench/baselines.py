@@ -17,9 +17,9 @@ import cv2
 import numpy as np
 from common import CAMERA, table
 
-from fd_active_recog.match import pose_search
 from fd_active_recog.paths import cache_dir
-from fd_active_recog.recognizer import SingleViewRecognizer, scene_contour
+from fd_active_recog.silhouette.match import pose_search
+from fd_active_recog.silhouette.recognizer import SingleViewRecognizer, scene_contour
 
 CONTRIB_PIN = "opencv-contrib-python-headless==4.12.0.88"
 

@@ -12,13 +12,13 @@ import yaml
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from fd_active_recog.camera import CameraIntrinsics, intrinsics_for_fov  # noqa: E402
-from fd_active_recog.database import BuildSettings, Database, build_database, load_database  # noqa: E402
-from fd_active_recog.models import ObjectModel, load_objects_config  # noqa: E402
+from fd_active_recog.geometry.camera import CameraIntrinsics, intrinsics_for_fov  # noqa: E402
+from fd_active_recog.geometry.viewsphere import view_sphere_for_count  # noqa: E402
+from fd_active_recog.objects.models import ObjectModel, load_objects_config  # noqa: E402
+from fd_active_recog.objects.render import render_model_silhouette, silhouette_iou  # noqa: E402
+from fd_active_recog.objects.scenes import SceneImage, SceneRenderer, random_pose  # noqa: E402
 from fd_active_recog.paths import cache_dir  # noqa: E402
-from fd_active_recog.render import render_model_silhouette, silhouette_iou  # noqa: E402
-from fd_active_recog.scenes import SceneImage, SceneRenderer, random_pose  # noqa: E402
-from fd_active_recog.viewsphere import view_sphere_for_count  # noqa: E402
+from fd_active_recog.silhouette.database import BuildSettings, Database, build_database, load_database  # noqa: E402
 
 CAMERA: CameraIntrinsics = intrinsics_for_fov(640, 480, 60.0)
 

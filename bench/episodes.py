@@ -20,11 +20,11 @@ from dataclasses import replace
 import numpy as np
 from common import CAMERA, ROOT, table
 
-from fd_active_recog.database import load_or_build
-from fd_active_recog.engine import ActiveParams, Engine
-from fd_active_recog.episodes import VirtualCamera, random_truth, run_episode, summarise_episodes
-from fd_active_recog.models import rebuild_models
+from fd_active_recog.active.engine import ActiveParams, Engine
+from fd_active_recog.active.episodes import VirtualCamera, random_truth, run_episode, summarise_episodes
+from fd_active_recog.objects.models import rebuild_models
 from fd_active_recog.paths import cache_dir
+from fd_active_recog.silhouette.database import load_or_build
 
 
 def run_set(config_name: str, trials: int, seed: int, min_views: int) -> list[dict]:

@@ -20,10 +20,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from fd_active_recog.database import load_or_build  # noqa: E402
-from fd_active_recog.models import load_objects_config  # noqa: E402
+from fd_active_recog.objects.models import load_objects_config  # noqa: E402
 from fd_active_recog.paths import cache_dir, default_config_path  # noqa: E402
 from fd_active_recog.ros.demo import run_demo  # noqa: E402
+from fd_active_recog.silhouette.database import load_or_build  # noqa: E402
 
 
 def main() -> None:

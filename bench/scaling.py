@@ -16,13 +16,13 @@ import time
 import numpy as np
 from common import CAMERA, table
 
-from fd_active_recog.database import BuildSettings, build_database, load_database, recluster
 from fd_active_recog.errors import FdError
-from fd_active_recog.models import build_model, load_trimesh, pybullet_data_path
+from fd_active_recog.geometry.viewsphere import view_sphere_for_count
+from fd_active_recog.objects.models import build_model, load_trimesh, pybullet_data_path
+from fd_active_recog.objects.scenes import SceneRenderer, random_pose
 from fd_active_recog.paths import cache_dir
-from fd_active_recog.recognizer import RecognizerParams, SingleViewRecognizer
-from fd_active_recog.scenes import SceneRenderer, random_pose
-from fd_active_recog.viewsphere import view_sphere_for_count
+from fd_active_recog.silhouette.database import BuildSettings, build_database, load_database, recluster
+from fd_active_recog.silhouette.recognizer import RecognizerParams, SingleViewRecognizer
 
 
 def random_models(count: int):

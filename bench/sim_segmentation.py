@@ -20,13 +20,13 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from fd_active_recog.camera import intrinsics_for_fov  # noqa: E402
-from fd_active_recog.contour import extract_contour  # noqa: E402
-from fd_active_recog.models import load_objects_config  # noqa: E402
-from fd_active_recog.nbv import camera_pose  # noqa: E402
-from fd_active_recog.render import silhouette_iou  # noqa: E402
-from sim.arm_driver_node import resting_pose  # noqa: E402
-from sim.scene import SimScene  # noqa: E402
+from fd_active_recog.active.nbv import camera_pose  # noqa: E402
+from fd_active_recog.geometry.camera import intrinsics_for_fov  # noqa: E402
+from fd_active_recog.objects.models import load_objects_config  # noqa: E402
+from fd_active_recog.objects.render import silhouette_iou  # noqa: E402
+from fd_active_recog.silhouette.contour import extract_contour  # noqa: E402
+from fd_active_recog.sim.arm_driver_node import resting_pose  # noqa: E402
+from fd_active_recog.sim.scene import SimScene  # noqa: E402
 
 
 def main() -> None:

@@ -27,10 +27,10 @@ from common import (
     table,
 )
 
-from fd_active_recog.geometry import rotation_angle_deg
-from fd_active_recog.models import load_objects_config
-from fd_active_recog.recognizer import RecognizerParams, SingleViewRecognizer
-from fd_active_recog.viewsphere import view_sphere_for_count
+from fd_active_recog.geometry.frames import rotation_angle_deg
+from fd_active_recog.geometry.viewsphere import view_sphere_for_count
+from fd_active_recog.objects.models import load_objects_config
+from fd_active_recog.silhouette.recognizer import RecognizerParams, SingleViewRecognizer
 
 DEFAULT_OBJECTS = ROOT / "config" / "objects.yaml"
 

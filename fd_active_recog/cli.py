@@ -13,6 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from .active.nbv import PlannerKind
 from .arguments import (
     RECORD_HELP,
     OneLineParser,
@@ -22,16 +23,23 @@ from .arguments import (
     positive_float,
     positive_int,
 )
-from .camera import intrinsics_for_fov, load_camera_info
-from .contour import ContourResult
-from .database import BuildSettings, Database, build_database, config_views, load_database, load_or_build, settings_from
 from .errors import ConfigError, FdError, ImageError
-from .images import read_image
-from .models import ObjectModel, OnMissing, load_mesh_model, load_objects_config, rebuild_models
-from .nbv import PlannerKind
+from .geometry.camera import intrinsics_for_fov, load_camera_info
+from .geometry.viewsphere import view_sphere_for_count
+from .io.images import read_image
+from .objects.models import ObjectModel, OnMissing, load_mesh_model, load_objects_config, rebuild_models
 from .paths import cache_dir, default_config_path
-from .recognizer import RecognizerParams, SingleViewRecognizer, ViewResult
-from .viewsphere import view_sphere_for_count
+from .silhouette.contour import ContourResult
+from .silhouette.database import (
+    BuildSettings,
+    Database,
+    build_database,
+    config_views,
+    load_database,
+    load_or_build,
+    settings_from,
+)
+from .silhouette.recognizer import RecognizerParams, SingleViewRecognizer, ViewResult
 
 
 def _settings_from(args: argparse.Namespace, defaults: dict) -> BuildSettings:
@@ -157,7 +165,7 @@ def cmd_recognize(args: argparse.Namespace) -> int:
 
 def cmd_render_scenes(args: argparse.Namespace) -> int:
     """Render test images of known objects in random poses, with ground truth."""
-    from .scenes import SceneRenderer, distance_range_for, random_pose
+    from .objects.scenes import SceneRenderer, distance_range_for, random_pose
 
     models, _ = load_models(args)
     camera = intrinsics_for_fov(args.width, args.height, args.hfov)
@@ -213,8 +221,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Offline active-recognition episodes around rendered ground-truth objects."""
-    from .engine import ActiveParams, Engine
-    from .episodes import VirtualCamera, random_truth, run_episode, summarise_episodes
+    from .active.engine import ActiveParams, Engine
+    from .active.episodes import VirtualCamera, random_truth, run_episode, summarise_episodes
 
     if args.trials < 1:
         raise ConfigError(f"--trials must be >= 1, got {args.trials}")
@@ -258,13 +266,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 def cmd_bag(args: argparse.Namespace) -> int:
     """Bag sub-commands: info, record, play, recognize."""
-    from .bags import bag_info, recognize_bag
+    from .active.replay import recognize_bag
+    from .io.bags import bag_info
 
     if args.bag_command == "info":
         print(json.dumps(bag_info(args.bag)))
         return 0
     if args.bag_command == "recognize":
-        from .engine import ActiveParams, Engine
+        from .active.engine import ActiveParams, Engine
 
         db = load_database(args.db)
         engine = Engine(db, ActiveParams.from_file(args.params), args.planner, 0,

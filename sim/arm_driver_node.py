@@ -17,21 +17,21 @@ import numpy as np
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from fd_active_recog.config import finite_vector, nonzero_vector, positive
-from fd_active_recog.geometry import make_transform, own_from_centred, rot_z
-from fd_active_recog.nbv import camera_pose
-from fd_active_recog.ros.camera_source import CameraSourceNode
-from fd_active_recog.ros.node_main import Param, spin_node
-from fd_active_recog.ros.qos import COMMAND
-from fd_active_recog.viewsphere import view_sphere_for_count
+from ..active.nbv import camera_pose
+from ..config import finite_vector, nonzero_vector, positive
+from ..geometry.frames import make_transform, own_from_centred, rot_z
+from ..geometry.viewsphere import view_sphere_for_count
+from ..ros.camera_source import CameraSourceNode
+from ..ros.node_main import Param, spin_node
+from ..ros.qos import COMMAND
 
 
 def segmentation_iou(frame) -> float:
     """IoU of the recognizer's segmentation (largest outer contour, filled) with the true mask."""
     import cv2
 
-    from fd_active_recog.contour import extract_contour
-    from fd_active_recog.render import silhouette_iou
+    from ..objects.render import silhouette_iou
+    from ..silhouette.contour import extract_contour
 
     contour = extract_contour(frame.rgb)
     if contour.polygon is None:

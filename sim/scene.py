@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 
-from fd_active_recog.camera import CameraIntrinsics
-from fd_active_recog.geometry import invert_transform, make_transform
-from fd_active_recog.models import ObjectModel
+from ..geometry.camera import CameraIntrinsics
+from ..geometry.frames import invert_transform, make_transform
+from ..objects.models import ObjectModel
 
 URDF = Path(__file__).resolve().parent / "urdf" / "rx90.urdf"
 OPTICAL_TO_GL = np.diag([1.0, -1.0, -1.0, 1.0])

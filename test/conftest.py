@@ -10,10 +10,10 @@ import pytest
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
-from fd_active_recog.camera import intrinsics_for_fov  # noqa: E402
-from fd_active_recog.database import BuildSettings, build_database  # noqa: E402
-from fd_active_recog.models import load_mesh_model, model_from_entry, resolve_mesh_path  # noqa: E402
-from fd_active_recog.viewsphere import view_sphere_for_count  # noqa: E402
+from fd_active_recog.geometry.camera import intrinsics_for_fov  # noqa: E402
+from fd_active_recog.geometry.viewsphere import view_sphere_for_count  # noqa: E402
+from fd_active_recog.objects.models import load_mesh_model, model_from_entry, resolve_mesh_path  # noqa: E402
+from fd_active_recog.silhouette.database import BuildSettings, build_database  # noqa: E402
 
 
 @pytest.fixture(scope="session")

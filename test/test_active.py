@@ -6,14 +6,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fd_active_recog.database import BuildSettings, build_database
-from fd_active_recog.engine import ActiveParams, Engine
-from fd_active_recog.episodes import Truth, VirtualCamera, run_episode
-from fd_active_recog.errors import ConfigError
-from fd_active_recog.geometry import look_at_rotation, make_transform, rotation_between
-from fd_active_recog.hypotheses import Hypothesis, HypothesisParams, HypothesisTracker, pair_energy
-from fd_active_recog.models import load_mesh_model, model_from_entry, resolve_mesh_path
-from fd_active_recog.nbv import (
+from fd_active_recog.active.engine import ActiveParams, Engine
+from fd_active_recog.active.episodes import Truth, VirtualCamera, run_episode
+from fd_active_recog.active.hypotheses import Hypothesis, HypothesisParams, HypothesisTracker, pair_energy
+from fd_active_recog.active.nbv import (
     Planner,
     PlannerKind,
     PlannerParams,
@@ -22,7 +18,11 @@ from fd_active_recog.nbv import (
     alignment_rotation,
     camera_pose,
 )
-from fd_active_recog.viewsphere import view_sphere_for_count
+from fd_active_recog.errors import ConfigError
+from fd_active_recog.geometry.frames import look_at_rotation, make_transform, rotation_between
+from fd_active_recog.geometry.viewsphere import view_sphere_for_count
+from fd_active_recog.objects.models import load_mesh_model, model_from_entry, resolve_mesh_path
+from fd_active_recog.silhouette.database import BuildSettings, build_database
 
 
 def prim(name, **p):
@@ -79,7 +79,7 @@ def test_energy_is_symmetric_and_zero_on_the_diagonal():
 
 
 def tracker_with(active_db, hyps):
-    from fd_active_recog.recognizer import SingleViewRecognizer
+    from fd_active_recog.silhouette.recognizer import SingleViewRecognizer
 
     tr = HypothesisTracker(active_db, SingleViewRecognizer(active_db).R_dbcam_obj)
     tr.hypotheses = hyps
@@ -142,8 +142,8 @@ def end_on(direction):
 
 
 def test_an_ambiguous_pair_is_resolved_by_the_planned_view(active_db, active_models, camera):
-    from fd_active_recog.hypotheses import Observation
-    from fd_active_recog.recognizer import SingleViewRecognizer, scene_contour
+    from fd_active_recog.active.hypotheses import Observation
+    from fd_active_recog.silhouette.recognizer import SingleViewRecognizer, scene_contour
 
     names = active_db.object_names
     first = np.array([0.0, 0.0, 1.0])
@@ -289,8 +289,8 @@ def bunny_camera(active_models, camera):
 
 
 def observe_view(active_db, camera, vcam, direction):
-    from fd_active_recog.hypotheses import Observation
-    from fd_active_recog.recognizer import SingleViewRecognizer, scene_contour
+    from fd_active_recog.active.hypotheses import Observation
+    from fd_active_recog.silhouette.recognizer import SingleViewRecognizer, scene_contour
 
     image, T = vcam.capture(camera_pose(np.zeros(3), direction / np.linalg.norm(direction), 0.45))
     single = SingleViewRecognizer(active_db).recognize(image, camera)
@@ -313,7 +313,7 @@ def test_a_late_hypothesis_is_scored_on_earlier_views_and_poses_fuse(active_db, 
     tr.add_view(obs3, cands3)
     best = tr.hypotheses[0]
     assert best.object == "bunny" and len(best.estimates) >= 2  # fused with another view's estimate
-    from fd_active_recog.geometry import rotation_angle_deg
+    from fd_active_recog.geometry.frames import rotation_angle_deg
 
     assert rotation_angle_deg(best.R_world_obj, np.eye(3)) < 10
     assert np.linalg.norm(best.centre_world) < 0.01

@@ -17,15 +17,16 @@ from test_ros_nodes import (  # noqa: F401  (the shared `world` fixture too)
     world,  # noqa: F401
 )
 
-from fd_active_recog.bags import SegmentedBagWriter, bag_info, read_frames, recognize_bag, typestore
-from fd_active_recog.camera import intrinsics_for_fov
+from fd_active_recog.active.engine import Engine
+from fd_active_recog.active.nbv import camera_pose
+from fd_active_recog.active.replay import recognize_bag
 from fd_active_recog.cli import main
-from fd_active_recog.database import load_database
-from fd_active_recog.engine import Engine
 from fd_active_recog.errors import BagError
-from fd_active_recog.geometry import rotation_angle_deg
-from fd_active_recog.models import rebuild_models
-from fd_active_recog.nbv import camera_pose
+from fd_active_recog.geometry.camera import intrinsics_for_fov
+from fd_active_recog.geometry.frames import rotation_angle_deg
+from fd_active_recog.io.bags import SegmentedBagWriter, bag_info, read_frames, typestore
+from fd_active_recog.objects.models import rebuild_models
+from fd_active_recog.silhouette.database import load_database
 
 
 def serialise(msgtype, **fields):
@@ -63,8 +64,8 @@ def info_msg(ns, cam):
 def synthetic_bag(path, storage="mcap", compressed=False, segment_seconds=60.0, frames=6, model=None,
                   bad_frames=(), pose_offset_ns=0):
     """A bag of rendered frames of a known object from two still camera positions."""
-    from fd_active_recog.episodes import Truth, VirtualCamera
-    from fd_active_recog.nbv import Reachability
+    from fd_active_recog.active.episodes import Truth, VirtualCamera
+    from fd_active_recog.active.nbv import Reachability
 
     cam = intrinsics_for_fov(640, 480, 60)
     w = SegmentedBagWriter(path, storage, segment_seconds)

@@ -5,9 +5,9 @@ import pytest
 import trimesh
 import yaml
 
-from fd_active_recog.camera import CameraIntrinsics, intrinsics_for_fov, load_camera_info
 from fd_active_recog.errors import CameraInfoError, ConfigError, MeshError
-from fd_active_recog.models import build_model, load_mesh_model, load_objects_config, make_primitive
+from fd_active_recog.geometry.camera import CameraIntrinsics, intrinsics_for_fov, load_camera_info
+from fd_active_recog.objects.models import build_model, load_mesh_model, load_objects_config, make_primitive
 
 
 def test_camera_info_round_trip(tmp_path):
@@ -76,7 +76,7 @@ roi: {x_offset: 100, y_offset: 50, height: 800, width: 1000, do_rectify: false}
 
 
 def test_real_calibrations_with_float_noise_residual_skew_or_scaled_k_are_accepted():
-    from fd_active_recog.camera import intrinsics_from_dict
+    from fd_active_recog.geometry.camera import intrinsics_from_dict
 
     for k in ([500, 0, 320, 1e-17, 500, 240, 0, 0, 1], [500, 0.3, 320, 0, 500, 240, 0, 0, 1],
               [1000, 0, 640, 0, 1000, 480, 0, 0, 2]):

@@ -10,7 +10,7 @@ import pytest
 import trimesh
 
 from fd_active_recog.cli import main
-from fd_active_recog.database import load_database
+from fd_active_recog.silhouette.database import load_database
 
 
 @pytest.fixture(scope="module")
@@ -138,7 +138,7 @@ def test_help_of_every_command():
 def test_parameter_file_matches_the_defaults_and_bad_keys_fail(tmp_path):
 
     from fd_active_recog.errors import ConfigError
-    from fd_active_recog.recognizer import RecognizerParams
+    from fd_active_recog.silhouette.recognizer import RecognizerParams
 
     assert RecognizerParams.from_file("config/recognizer.yaml") == RecognizerParams()
     (tmp_path / "p.yaml").write_text("recognizer: {fine_ratio: 0.5}")
@@ -155,7 +155,7 @@ def test_parameter_file_matches_the_defaults_and_bad_keys_fail(tmp_path):
         (tmp_path / "t.yaml").write_text(f"recognizer: {text}")
         with pytest.raises(ConfigError, match=key):
             RecognizerParams.from_file(str(tmp_path / "t.yaml"))
-    from fd_active_recog.engine import ActiveParams
+    from fd_active_recog.active.engine import ActiveParams
 
     for text, key in [("{max_views: two}", "max_views"), ("{planner: {min_energy: x}}", "min_energy"),
                       ("{reachability: {table: [[1, 0]]}}", "reachability"), ("{recognizer: 3}", "recognizer"),
@@ -190,7 +190,7 @@ def test_simulate_bad_configurations(workspace, tmp_path, capsys):
 
 
 def test_render_scenes_keeps_large_and_small_objects_in_view(tmp_path):
-    from fd_active_recog.contour import extract_contour
+    from fd_active_recog.silhouette.contour import extract_contour
 
     trimesh.creation.box(extents=[0.4, 0.3, 0.2]).export(tmp_path / "crate.stl")
     trimesh.creation.box(extents=[0.02, 0.015, 0.01]).export(tmp_path / "chip.stl")

@@ -4,7 +4,8 @@ import cv2
 import numpy as np
 import pytest
 
-from fd_active_recog.contour import (
+from fd_active_recog.errors import ConfigError, ImageError
+from fd_active_recog.silhouette.contour import (
     SegmentationParams,
     contour_from_mask,
     extract_contour,
@@ -13,7 +14,6 @@ from fd_active_recog.contour import (
     segment_roi,
     validate_image,
 )
-from fd_active_recog.errors import ConfigError, ImageError
 
 
 def disc_image(centre=(320, 240), radius=80, bg=(30, 30, 40), fg=(200, 150, 90), noise=3.0, seed=0):

@@ -6,9 +6,9 @@ import zipfile
 import numpy as np
 import pytest
 
-from fd_active_recog.database import FORMAT_VERSION, BuildSettings, build_database, load_database
 from fd_active_recog.errors import ConfigError, DatabaseError
-from fd_active_recog.viewsphere import view_sphere_for_count
+from fd_active_recog.geometry.viewsphere import view_sphere_for_count
+from fd_active_recog.silhouette.database import FORMAT_VERSION, BuildSettings, build_database, load_database
 
 
 def test_database_contents(small_db, models):
@@ -171,7 +171,7 @@ def test_build_errors(models):
 
 
 def test_recluster_keeps_every_view(small_db):
-    from fd_active_recog.database import recluster
+    from fd_active_recog.silhouette.database import recluster
 
     db = recluster(small_db, 7)
     assert len(db.prototypes) <= 7 and db.manifest["settings"]["clusters"] == 7
@@ -187,7 +187,7 @@ def test_recluster_keeps_every_view(small_db):
 def test_models_are_rebuilt_from_the_manifest(small_db, models, tmp_path):
     import trimesh
 
-    from fd_active_recog.models import load_mesh_model, rebuild_models
+    from fd_active_recog.objects.models import load_mesh_model, rebuild_models
 
     rebuilt = rebuild_models(small_db.manifest)
     assert [m.mesh_hash for m in rebuilt] == [m.mesh_hash for m in models]

@@ -4,15 +4,15 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fd_active_recog.contour import resample_closed
-from fd_active_recog.descriptors import (
+from fd_active_recog.silhouette.contour import resample_closed
+from fd_active_recog.silhouette.descriptors import (
     fourier_descriptors,
     kept_indices,
     modulus_features,
     reconstruction_error,
     select_K,
 )
-from fd_active_recog.match import discriminate, identify, pose_search, shift_contour
+from fd_active_recog.silhouette.match import discriminate, identify, pose_search, shift_contour
 
 N = 256
 
@@ -143,7 +143,7 @@ def test_discrimination_criteria():
 @settings(max_examples=30, deadline=None)
 @given(seed=st.integers(0, 1000), lam=st.floats(0.5, 2.0), phi=st.floats(-3, 3), delta=st.integers(0, N - 1))
 def test_constrained_fit_recovers_shift_at_the_true_angle_and_rejects_a_wrong_one(seed, lam, phi, delta):
-    from fd_active_recog.match import constrained_fit
+    from fd_active_recog.silhouette.match import constrained_fit
 
     s = random_contour(seed)
     s = s - s.mean(axis=0)

@@ -6,8 +6,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fd_active_recog.errors import ConfigError
-from fd_active_recog.geometry import invert_transform, look_at_rotation, make_transform, rot_z, rotation_between
-from fd_active_recog.viewsphere import make_view_sphere, view_sphere_for_count
+from fd_active_recog.geometry.frames import (
+    invert_transform,
+    look_at_rotation,
+    make_transform,
+    rot_z,
+    rotation_between,
+)
+from fd_active_recog.geometry.viewsphere import make_view_sphere, view_sphere_for_count
 
 
 @pytest.mark.parametrize("n,neigh", [(80, 3), (320, 3), (20, 3), (42, 6), (162, 6), (1280, 3)])

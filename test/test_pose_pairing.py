@@ -4,8 +4,8 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from fd_active_recog.geometry import make_transform, rot_z
-from fd_active_recog.pose_pairing import PoseHistory
+from fd_active_recog.geometry.frames import make_transform, rot_z
+from fd_active_recog.io.pose_pairing import PoseHistory
 
 MS = 1_000_000
 

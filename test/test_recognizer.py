@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from fd_active_recog.database import BuildSettings, build_database
-from fd_active_recog.geometry import make_transform, rot_z, rotation_angle_deg
-from fd_active_recog.models import build_model, make_primitive
-from fd_active_recog.recognizer import RecognizerParams, SingleViewRecognizer
-from fd_active_recog.render import render_model_silhouette, silhouette_iou
-from fd_active_recog.scenes import SceneRenderer, random_pose
-from fd_active_recog.viewsphere import view_sphere_for_count
+from fd_active_recog.geometry.frames import make_transform, rot_z, rotation_angle_deg
+from fd_active_recog.geometry.viewsphere import view_sphere_for_count
+from fd_active_recog.objects.models import build_model, make_primitive
+from fd_active_recog.objects.render import render_model_silhouette, silhouette_iou
+from fd_active_recog.objects.scenes import SceneRenderer, random_pose
+from fd_active_recog.silhouette.database import BuildSettings, build_database
+from fd_active_recog.silhouette.recognizer import RecognizerParams, SingleViewRecognizer
 
 
 def test_exact_database_view_gives_exact_pose(small_db, models, camera):
@@ -20,7 +20,7 @@ def test_exact_database_view_gives_exact_pose(small_db, models, camera):
         R = rot_z(phi) @ R_obj_cam[view].T
         T_centred = make_transform(R, [0.0, 0.0, 0.42])
         mask = render_model_silhouette(bunny.vertices, bunny.faces, T_centred, camera)
-        from fd_active_recog.contour import contour_from_mask
+        from fd_active_recog.silhouette.contour import contour_from_mask
 
         result = rec.recognize_contour(contour_from_mask(mask).polygon, camera)
         best = result.candidates[0]
@@ -113,7 +113,7 @@ def test_ambiguity_flag(small_db, models, camera):
     rec = SingleViewRecognizer(small_db)
     T = make_transform(np.eye(3), [0, 0, 0.45])
     mask = render_model_silhouette(cube.vertices, cube.faces, T, camera)
-    from fd_active_recog.contour import contour_from_mask
+    from fd_active_recog.silhouette.contour import contour_from_mask
 
     result = rec.recognize_contour(contour_from_mask(mask).polygon, camera)
     assert result.ambiguous

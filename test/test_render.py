@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from fd_active_recog.geometry import make_transform, random_rotation
-from fd_active_recog.models import build_model, make_primitive
-from fd_active_recog.render import ShadedRenderer, rasterize_silhouette, render_model_silhouette, silhouette_iou
+from fd_active_recog.geometry.frames import make_transform, random_rotation
+from fd_active_recog.objects.models import build_model, make_primitive
+from fd_active_recog.objects.render import ShadedRenderer, rasterize_silhouette, render_model_silhouette, silhouette_iou
 
 
 def test_rasteriser_agrees_with_pyrender(models, camera, rng):
@@ -98,7 +98,7 @@ def test_rasteriser_fills_the_union_of_any_triangle_soup(seed):
     # Triangles over a small pool of shared vertices, wound either way, overlapping, some
     # degenerate and some running off the image: the outline-only scan must still cover
     # exactly the pixel centres that some triangle covers.
-    from fd_active_recog.camera import CameraIntrinsics
+    from fd_active_recog.geometry.camera import CameraIntrinsics
 
     rng = np.random.default_rng(seed)
     camera = CameraIntrinsics(80, 60, 70.0, 70.0, 39.5, 29.5)
@@ -113,7 +113,7 @@ def test_rasteriser_fills_the_union_of_any_triangle_soup(seed):
 
 
 def test_edge_tables_follow_the_face_array_not_its_address(camera):
-    from fd_active_recog.render import mesh_edges
+    from fd_active_recog.objects.render import mesh_edges
 
     box = build_model("box", make_primitive("cube", size=0.1), "box")
     assert mesh_edges(box.faces) is mesh_edges(box.faces)
@@ -133,7 +133,7 @@ def test_edge_tables_follow_the_face_array_not_its_address(camera):
 def test_centres_on_the_outline_count_on_its_left_and_top_edges_only():
     # A square from pixel 2.0 to 5.0 (its edges through pixel centres): 3 x 3 centres, as many
     # as its area, so a face-on box at a whole-numbered principal point keeps its size.
-    from fd_active_recog.camera import CameraIntrinsics
+    from fd_active_recog.geometry.camera import CameraIntrinsics
 
     camera = CameraIntrinsics(10, 10, 500.0, 500.0, 4.0, 4.0)
     square = _pixel_points(camera, np.array([[2.0, 2.0], [5.0, 2.0], [5.0, 5.0], [2.0, 5.0]]))
@@ -144,7 +144,7 @@ def test_centres_on_the_outline_count_on_its_left_and_top_edges_only():
 def test_a_sliver_at_the_level_of_rounding_leaves_no_hole():
     # A sliver about 1e-13 px wide across a pixel centre, over a large triangle: with the sign
     # of its area lost to rounding it would subtract one layer where the large triangle adds one.
-    from fd_active_recog.camera import CameraIntrinsics
+    from fd_active_recog.geometry.camera import CameraIntrinsics
 
     camera = CameraIntrinsics(40, 40, 1.0, 1.0, 0.0, 0.0)
     points = np.array([[-5.0, -5.0], [100.0, -5.0], [-5.0, 100.0], [9.918251107644455, 16.429109084284285],

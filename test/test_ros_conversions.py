@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from fd_active_recog.camera import CameraIntrinsics
 from fd_active_recog.errors import ImageError
-from fd_active_recog.geometry import make_transform, random_rotation
+from fd_active_recog.geometry.camera import CameraIntrinsics
+from fd_active_recog.geometry.frames import make_transform, random_rotation
 from fd_active_recog.ros.conversions import (
     array_to_image,
     camera_info_to_intrinsics,

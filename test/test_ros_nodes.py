@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from ros_harness import RosSession
 
-from fd_active_recog.database import BuildSettings, build_database
-from fd_active_recog.models import load_objects_config
-from fd_active_recog.viewsphere import view_sphere_for_count
+from fd_active_recog.geometry.viewsphere import view_sphere_for_count
+from fd_active_recog.objects.models import load_objects_config
+from fd_active_recog.silhouette.database import BuildSettings, build_database
 
 OBJECTS = """
 objects:
@@ -62,7 +62,7 @@ def test_full_episode(ros, world, obj, planner):
     T = np.array(doc["object_pose"]["matrix"])
     assert T.shape == (4, 4) and len(doc["object_pose"]["orientation"]) == 4
     # the object's centre sits at the world origin in the virtual camera's world
-    from fd_active_recog.models import load_objects_config
+    from fd_active_recog.objects.models import load_objects_config
 
     model = next(m for m in load_objects_config(world / "objects.yaml")[0] if m.name == obj)
     assert np.linalg.norm(T[:3, :3] @ model.centre + T[:3, 3]) < 0.02
@@ -142,8 +142,8 @@ def publish_frames(ros, encoding: str, pixels: np.ndarray, seconds: float = 4.0,
     from geometry_msgs.msg import PoseStamped
     from sensor_msgs.msg import CameraInfo, Image
 
-    from fd_active_recog.camera import intrinsics_for_fov
-    from fd_active_recog.nbv import camera_pose
+    from fd_active_recog.active.nbv import camera_pose
+    from fd_active_recog.geometry.camera import intrinsics_for_fov
     from fd_active_recog.ros.conversions import intrinsics_to_camera_info, pose_stamped
     from fd_active_recog.ros.qos import SENSOR
 
@@ -301,7 +301,7 @@ def test_sim_arm_parameter_file_and_unreachable_request(ros, world, tmp_path):
     reported with the images is the one reached."""
     from geometry_msgs.msg import PoseStamped
 
-    from fd_active_recog.nbv import camera_pose
+    from fd_active_recog.active.nbv import camera_pose
     from fd_active_recog.ros.conversions import pose_stamped, pose_to_matrix
     from fd_active_recog.ros.qos import COMMAND, SENSOR
 

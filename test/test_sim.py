@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from fd_active_recog.camera import intrinsics_for_fov
-from fd_active_recog.contour import extract_contour
-from fd_active_recog.models import load_mesh_model, resolve_mesh_path
-from fd_active_recog.nbv import camera_pose
+from fd_active_recog.active.nbv import camera_pose
+from fd_active_recog.geometry.camera import intrinsics_for_fov
+from fd_active_recog.objects.models import load_mesh_model, resolve_mesh_path
+from fd_active_recog.silhouette.contour import extract_contour
 from fd_active_recog.sim.arm_driver_node import resting_pose
 from fd_active_recog.sim.scene import READY, SimScene
 

@@ -11,17 +11,18 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from fd_active_recog.camera import CameraIntrinsics
 from fd_active_recog.cli import main
-from fd_active_recog.database import BuildSettings, build_database
 from fd_active_recog.errors import ConfigError, ImageError
-from fd_active_recog.geometry import make_transform
-from fd_active_recog.models import build_model, make_primitive
-from fd_active_recog.recognizer import RecognizerParams, SingleViewRecognizer, full_search_params
-from fd_active_recog.refine import ObservedView, RefineParams, keep_distance, refine_pose
-from fd_active_recog.render import render_model_silhouette, silhouette_iou
-from fd_active_recog.scenes import SceneRenderer, random_pose
-from fd_active_recog.verify import (
+from fd_active_recog.geometry.camera import CameraIntrinsics
+from fd_active_recog.geometry.frames import make_transform
+from fd_active_recog.geometry.viewsphere import view_sphere_for_count
+from fd_active_recog.objects.models import build_model, make_primitive
+from fd_active_recog.objects.render import render_model_silhouette, silhouette_iou
+from fd_active_recog.objects.scenes import SceneRenderer, random_pose
+from fd_active_recog.silhouette.database import BuildSettings, build_database
+from fd_active_recog.silhouette.recognizer import RecognizerParams, SingleViewRecognizer, full_search_params
+from fd_active_recog.silhouette.refine import ObservedView, RefineParams, keep_distance, refine_pose
+from fd_active_recog.silhouette.verify import (
     MomentMatchedFit,
     VerifyParams,
     distinct_poses,
@@ -30,7 +31,6 @@ from fd_active_recog.verify import (
     silhouette_moments,
     undistorted_mask,
 )
-from fd_active_recog.viewsphere import view_sphere_for_count
 
 
 @pytest.fixture(scope="module")
@@ -216,7 +216,7 @@ def test_the_rotation_search_moves_about_the_image_diagonals(camera, monkeypatch
     # A flat bar lying across the image, tilted 16 degrees about an in-image diagonal: each move
     # about a camera axis also turns its outline in the image, and the search stalls short of the
     # tilt that a move about the diagonal undoes.
-    from fd_active_recog import verify
+    from fd_active_recog.silhouette import verify
 
     bar = build_model("bar", make_primitive("box", extents=[0.02, 0.05, 0.2]), "p")
     R_true = Rotation.from_euler("zyx", [45, 80, 0], degrees=True).as_matrix()
@@ -252,7 +252,7 @@ def test_symmetric_copies_of_one_pose_are_one_start(camera, monkeypatch):
     # A brick (three different sides) is the same brick turned 180 degrees about any of its axes.
     # Its candidates lead with four such copies of a wrong pose, then the near-true pose: with
     # two starts, the copies must count as one, or the true pose is never fitted.
-    from fd_active_recog import verify
+    from fd_active_recog.silhouette import verify
 
     brick = build_model("brick", make_primitive("box", extents=[0.05, 0.08, 0.16]), "p")
     T_true = make_transform(Rotation.from_euler("xyz", [0.5, -0.3, 0.4]).as_matrix(), [0.01, 0.02, 0.5])
@@ -288,7 +288,7 @@ def test_a_pose_that_only_looks_the_same_from_here_is_a_start_of_its_own(camera,
     # A cylinder with a tall handle on one side and a flat lug of the same volume on the other
     # (so the centre stays on the axis), seen with the handle towards the camera or away from
     # it: both hide inside the body's outline, and only a turned view tells the poses apart.
-    from fd_active_recog import verify
+    from fd_active_recog.silhouette import verify
 
     handle, lug = trimesh.creation.box([0.03, 0.012, 0.05]), trimesh.creation.box([0.03, 0.05, 0.012])
     handle.apply_translation([0.05, 0.0, 0.0])

@@ -10,8 +10,8 @@ from pathlib import Path
 import rclpy
 from rclpy.node import Node
 
-from ..bags import DEFAULT_TOPICS, SegmentedBagWriter, open_bag
 from ..errors import BagError
+from ..io.bags import DEFAULT_TOPICS, SegmentedBagWriter, open_bag
 from .qos import COMMAND, SENSOR
 
 

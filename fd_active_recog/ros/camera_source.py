@@ -12,10 +12,10 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 
-from ..camera import intrinsics_for_fov
 from ..config import non_negative
 from ..errors import ConfigError
-from ..models import ObjectModel, load_objects_config
+from ..geometry.camera import intrinsics_for_fov
+from ..objects.models import ObjectModel, load_objects_config
 from ..paths import default_config_path
 from .conversions import array_to_image, intrinsics_to_camera_info, pose_stamped, pose_to_matrix
 from .node_main import Param, checked_parameter, declare_checked

@@ -1,4 +1,4 @@
-"""numpy -> message builders (no cv_bridge here); the readers live in fd_active_recog.messages."""
+"""numpy -> message builders (no cv_bridge here); the readers live in fd_active_recog.io.messages."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ from geometry_msgs.msg import Pose, PoseStamped
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import CameraInfo, Image
 
-from ..camera import CameraIntrinsics
 from ..errors import ImageError
-from ..messages import (  # noqa: F401  (re-exported: the readers are ROS-free)
+from ..geometry.camera import CameraIntrinsics
+from ..io.messages import (  # noqa: F401  (re-exported: the readers are ROS-free)
     ENCODINGS,
     camera_info_to_intrinsics,
     compressed_to_array,

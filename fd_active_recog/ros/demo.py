@@ -14,8 +14,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..geometry import rotation_angle_deg
-from ..messages import image_to_array
+from ..geometry.frames import rotation_angle_deg
+from ..io.messages import image_to_array
 from .node_main import child_ros_env
 
 

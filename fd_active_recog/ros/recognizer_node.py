@@ -19,13 +19,11 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
+from ..active.engine import ActiveParams, Engine, result_document
+from ..active.nbv import PlannerKind
 from ..config import non_negative, positive
-from ..database import load_database
-from ..engine import ActiveParams, Engine, result_document
 from ..errors import FdError
-from ..models import OnMissing, rebuild_models
-from ..nbv import PlannerKind
-from ..pose_pairing import (
+from ..io.pose_pairing import (
     PAIR_TOLERANCE_S,
     PAIR_WINDOW_S,
     STILL_ROTATION_DEG,
@@ -33,6 +31,8 @@ from ..pose_pairing import (
     PoseHistory,
     still_runs,
 )
+from ..objects.models import OnMissing, rebuild_models
+from ..silhouette.database import load_database
 from .conversions import (
     array_to_image,
     camera_info_to_intrinsics,
@@ -292,8 +292,8 @@ def debug_overlay(image: np.ndarray, engine: Engine, img_msg: Image) -> Image:
     re-projected from its pose (red, when the meshes are at hand)."""
     import cv2
 
-    from ..geometry import invert_transform, make_transform
-    from ..render import render_model_silhouette
+    from ..geometry.frames import invert_transform, make_transform
+    from ..objects.render import render_model_silhouette
 
     canvas = np.ascontiguousarray(image if image.ndim == 3 else np.dstack([image] * 3))
     if not engine.seen:

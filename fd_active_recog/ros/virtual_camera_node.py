@@ -12,11 +12,11 @@ import time
 
 import numpy as np
 
+from ..active.episodes import Truth, VirtualCamera
+from ..active.nbv import Reachability, camera_pose
 from ..config import nonzero_vector, positive
-from ..episodes import Truth, VirtualCamera
-from ..geometry import make_transform, random_rotation
-from ..nbv import Reachability, camera_pose
-from ..viewsphere import view_sphere_for_count
+from ..geometry.frames import make_transform, random_rotation
+from ..geometry.viewsphere import view_sphere_for_count
 from .camera_source import CameraSourceNode
 from .node_main import Param, spin_node
 

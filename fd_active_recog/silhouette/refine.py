@@ -10,9 +10,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .camera import CameraIntrinsics
-from .geometry import invert_transform, make_transform
-from .render import render_model_silhouette, silhouette_iou
+from ..geometry.camera import CameraIntrinsics
+from ..geometry.frames import invert_transform, make_transform
+from ..objects.render import render_model_silhouette, silhouette_iou
 
 
 @dataclass(frozen=True)

@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .camera import CameraIntrinsics
-from .geometry import make_transform, own_from_centred, random_rotation
+from ..geometry.camera import CameraIntrinsics
+from ..geometry.frames import make_transform, own_from_centred, random_rotation
 from .models import ObjectModel
 from .render import ShadedRenderer
 

@@ -7,8 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from .errors import ConfigError
-from .geometry import look_at_rotation
+from ..errors import ConfigError
+from .frames import look_at_rotation
 
 # Number of views -> (subdivision level, placement) for the presets the CLI accepts.
 PRESETS: dict[int, tuple[int, str]] = {}

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .geometry import poses_close
+from ..geometry.frames import poses_close
 
 # Defaults shared by the recognizer node's parameters and bag replay.
 PAIR_TOLERANCE_S = 0.001  # an image and a pose this close in stamp belong together

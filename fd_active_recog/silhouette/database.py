@@ -24,18 +24,18 @@ import numpy as np
 from scipy.cluster.vq import kmeans2
 from tqdm import tqdm
 
-from . import __version__
-from .camera import CameraIntrinsics
-from .config import params_from_mapping
+from .. import __version__
+from ..config import params_from_mapping
+from ..errors import ConfigError, DatabaseError, FdError
+from ..geometry.camera import CameraIntrinsics
+from ..geometry.frames import make_transform
+from ..geometry.viewsphere import ViewSphere, make_view_sphere, view_sphere_for_count
+from ..objects.models import ObjectModel, load_objects_config
+from ..objects.render import render_model_silhouette
 from .contour import DEFAULT_SAMPLES, contour_from_mask
 from .descriptors import fourier_descriptors, kept_indices, modulus_features, select_K
-from .errors import ConfigError, DatabaseError, FdError
-from .geometry import make_transform
-from .models import ObjectModel, load_objects_config
-from .render import render_model_silhouette
-from .viewsphere import ViewSphere, make_view_sphere, view_sphere_for_count
 
-FORMAT_NAME = "fd_active_recog.database"
+FORMAT_NAME = "fd_active_recog.silhouette.database"
 FORMAT_VERSION = 1
 ARRAYS = (
     "directions",
@@ -139,7 +139,7 @@ class Database:
 
     def view_rotations(self) -> np.ndarray:
         """R_obj_cam (V, 3, 3) of the render cameras."""
-        from .geometry import look_at_rotation
+        from ..geometry.frames import look_at_rotation
 
         return look_at_rotation(-self.directions)
 

@@ -12,16 +12,16 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .camera import CameraIntrinsics
-from .config import params_from_mapping, read_param_block
-from .database import Database
-from .errors import ConfigError
-from .geometry import make_transform, own_from_centred
+from ..config import params_from_mapping, read_param_block
+from ..errors import ConfigError
+from ..geometry.camera import CameraIntrinsics
+from ..geometry.frames import make_transform, own_from_centred
+from ..objects.models import ObjectModel
+from ..silhouette.database import Database
+from ..silhouette.recognizer import RecognizerParams, SingleViewRecognizer, Timer
+from ..silhouette.refine import ObservedView, RefineParams, refine_pose
 from .hypotheses import HypothesisParams, HypothesisTracker, Observation
-from .models import ObjectModel
 from .nbv import Plan, Planner, PlannerKind, PlannerParams, Reachability, camera_pose
-from .recognizer import RecognizerParams, SingleViewRecognizer, Timer
-from .refine import ObservedView, RefineParams, refine_pose
 from .stop_reasons import SETTLING, StopReason
 
 # Wider single-view candidate sets than for one-shot recognition: the views decide.

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .camera import CameraIntrinsics
-from .geometry import transform_points
+from ..geometry.camera import CameraIntrinsics
+from ..geometry.frames import transform_points
 
 NEAR_PLANE = 1e-4
 SLIVER_AREA_PX2 = 1e-6

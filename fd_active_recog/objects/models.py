@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from .config import read_yaml
-from .errors import ConfigError, DatabaseError, FdError, MeshError
+from ..config import read_yaml
+from ..errors import ConfigError, DatabaseError, FdError, MeshError
 
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".dae", ".glb", ".gltf")
 UP_AXES = {

@@ -7,13 +7,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .camera import CameraIntrinsics
+from ..geometry.camera import CameraIntrinsics
+from ..geometry.frames import invert_transform, make_transform, own_from_centred, random_rotation
+from ..objects.models import ObjectModel
+from ..objects.render import render_model_silhouette, silhouette_iou
+from ..objects.scenes import SceneRenderer
 from .engine import Engine, Result
-from .geometry import invert_transform, make_transform, own_from_centred, random_rotation
-from .models import ObjectModel
 from .nbv import Reachability, camera_pose
-from .render import render_model_silhouette, silhouette_iou
-from .scenes import SceneRenderer
 
 
 @dataclass

@@ -7,8 +7,8 @@ import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .camera import CameraIntrinsics, intrinsics_from_dict
-from .errors import ImageError
+from ..errors import ImageError
+from ..geometry.camera import CameraIntrinsics, intrinsics_from_dict
 
 # encoding -> (channels, dtype, order of channels as stored)
 ENCODINGS = {

@@ -9,15 +9,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .camera import CameraIntrinsics
-from .config import params_from_mapping, read_param_block
+from ..config import params_from_mapping, read_param_block
+from ..errors import ConfigError, ImageError
+from ..geometry.camera import CameraIntrinsics
+from ..geometry.frames import own_from_centred, project_to_rotation, rot_z, rotation_between, rotations_from_z
+from ..objects.models import ObjectModel
 from .contour import ContourResult, SegmentationParams, extract_contour, resample_closed
 from .database import Database
 from .descriptors import fourier_descriptors, modulus_features
-from .errors import ConfigError, ImageError
-from .geometry import own_from_centred, project_to_rotation, rot_z, rotation_between, rotations_from_z
 from .match import discriminate, identify, pose_search
-from .models import ObjectModel
 from .verify import VerifyParams, fit_objects
 
 

@@ -15,9 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .database import Database
-from .errors import ConfigError
-from .geometry import (
+from ..errors import ConfigError
+from ..geometry.frames import (
     centred_from_own,
     chordal_mean,
     invert_transform,
@@ -28,8 +27,9 @@ from .geometry import (
     rotations_from_z,
     twist,
 )
-from .match import constrained_fit, pose_search
-from .recognizer import Candidate, SceneContour
+from ..silhouette.database import Database
+from ..silhouette.match import constrained_fit, pose_search
+from ..silhouette.recognizer import Candidate, SceneContour
 
 
 @dataclass(frozen=True)

@@ -26,12 +26,12 @@ import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .camera import CameraIntrinsics
-from .errors import ConfigError
-from .geometry import centred_from_own, make_transform, own_from_centred
-from .models import ObjectModel
+from ..errors import ConfigError
+from ..geometry.camera import CameraIntrinsics
+from ..geometry.frames import centred_from_own, make_transform, own_from_centred
+from ..objects.models import ObjectModel
+from ..objects.render import render_model_silhouette, silhouette_iou
 from .refine import ObservedView, RefineParams, keep_distance, pattern_search, refine_pose
-from .render import render_model_silhouette, silhouette_iou
 
 
 @dataclass(frozen=True)

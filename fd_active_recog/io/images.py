@@ -7,8 +7,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .contour import validate_image
-from .errors import ImageError
+from ..errors import ImageError
+from ..silhouette.contour import validate_image
 
 
 def read_image(path: str | Path) -> np.ndarray:

@@ -10,12 +10,12 @@ from enum import StrEnum
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .config import params_from_mapping
-from .errors import ConfigError
-from .geometry import look_at_rotation, make_transform
+from ..config import params_from_mapping
+from ..errors import ConfigError
+from ..geometry.frames import look_at_rotation, make_transform
+from ..geometry.viewsphere import ViewSphere
 from .hypotheses import Hypothesis, HypothesisTracker, pair_energy
 from .stop_reasons import StopReason
-from .viewsphere import ViewSphere
 
 
 def alignment_rotation(n_model: np.ndarray, n_scene: np.ndarray, phi: float) -> np.ndarray:

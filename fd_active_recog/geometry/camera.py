@@ -9,8 +9,8 @@ import cv2
 import numpy as np
 import yaml
 
-from .config import read_yaml
-from .errors import CameraInfoError
+from ..config import read_yaml
+from ..errors import CameraInfoError
 
 SUPPORTED_DISTORTION = ("plumb_bob", "rational_polynomial", "none", "")
 DISTORTION_COUNTS = (0, 4, 5, 8, 12, 14)  # what cv2.undistortPoints accepts

@@ -1,0 +1,1 @@
+"""The known objects: meshes and primitives, their silhouettes and shaded images, test scenes."""
