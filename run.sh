@@ -65,7 +65,7 @@ case "$cmd" in
   demo) setup; exec "$VENV/bin/fd-active-recog" demo "$@" ;;
   test)
     setup
-    "$VENV/bin/ruff" check fd_active_recog sim test bench setup.py
+    "$VENV/bin/ruff" check fd_active_recog test bench setup.py
     exec "$VENV/bin/python" -m pytest -q "$@" test
     ;;
   bench)

@@ -22,15 +22,16 @@ EXECUTABLES = {
 setup(
     name=PACKAGE,
     version="0.1.0",
-    # The simulator lives in the top-level sim/ folder and installs as fd_active_recog.sim.
-    packages=[*find_packages(include=[PACKAGE, f"{PACKAGE}.*"]), f"{PACKAGE}.sim"],
-    package_dir={f"{PACKAGE}.sim": "sim"},
+    # One package root, so that `colcon build --symlink-install` (setup.py develop) can link it.
+    # The simulator's Python side is fd_active_recog.sim; its robot description stays in the
+    # top-level sim/ folder and installs to share/, where paths.installed_file finds it.
+    packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.xml")),
+        (f"share/{PACKAGE}/sim/urdf", glob("sim/urdf/*.urdf")),
     ],
-    package_data={f"{PACKAGE}.sim": ["urdf/*.urdf"]},
     install_requires=["setuptools", "numpy", "scipy", "opencv-python-headless", "trimesh", "pycollada", "pyrender",
                       "pybullet", "rosbags", "PyYAML", "tqdm"],
     extras_require={"test": ["pytest", "hypothesis"]},

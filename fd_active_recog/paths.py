@@ -11,10 +11,11 @@ PACKAGE = "fd_active_recog"
 SOURCE_ROOT = Path(__file__).resolve().parent.parent
 
 
-def installed_config(name: str) -> Path:
-    """A bundled config file: the checkout's config/, else the share folder of the install that
-    holds this package (ament index, i.e. a colcon or ROS install), else the Python prefix's."""
-    local = SOURCE_ROOT / "config" / name
+def installed_file(folder: str, name: str) -> Path:
+    """A bundled data file `folder/name` (config/, sim/): the checkout's, else the share folder of the
+    install that holds this package (ament index, i.e. a colcon or ROS install), else the Python
+    prefix's. Where none has it, the path it would have in the last of these."""
+    local = SOURCE_ROOT / folder / name
     if local.is_file():
         return local
     candidates = []
@@ -30,9 +31,14 @@ def installed_config(name: str) -> Path:
         candidates.append(parent / "share" / PACKAGE)
     candidates.append(Path(sys.prefix) / "share" / PACKAGE)
     for share in candidates:
-        if (share / "config" / name).is_file():
-            return share / "config" / name
-    return candidates[-1] / "config" / name
+        if (share / folder / name).is_file():
+            return share / folder / name
+    return candidates[-1] / folder / name
+
+
+def installed_config(name: str) -> Path:
+    """A bundled config file (config/NAME), found as `installed_file` finds it."""
+    return installed_file("config", name)
 
 
 def default_config_path() -> Path:

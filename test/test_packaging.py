@@ -21,7 +21,8 @@ def test_package_xml_declares_format_3_and_dependencies():
     assert root.find("export/build_type").text == "ament_python"
 
 
-def test_colcon_build_installs_executables(tmp_path):
+@pytest.mark.parametrize("symlink", [False, True], ids=["copy", "symlink-install"])
+def test_colcon_build_installs_executables(tmp_path, symlink):
     colcon = shutil.which("colcon") or str(Path(sys.executable).with_name("colcon"))
     if not Path(colcon).exists():
         pytest.fail("colcon is not installed (./run.sh setup installs it)")
@@ -33,7 +34,8 @@ def test_colcon_build_installs_executables(tmp_path):
     env = {k: v for k, v in os.environ.items() if not k.startswith("COLCON")}
     subprocess.run(
         [colcon, "--log-base", str(tmp_path / "log"), "build", "--base-paths", str(tmp_path / "src"),
-         "--build-base", str(tmp_path / "build"), "--install-base", str(tmp_path / "install")],
+         "--build-base", str(tmp_path / "build"), "--install-base", str(tmp_path / "install"),
+         *(["--symlink-install"] if symlink else [])],
         check=True, cwd=tmp_path, env=env, capture_output=True, timeout=300,
     )
     prefix = tmp_path / "install" / "fd_active_recog"
@@ -44,8 +46,19 @@ def test_colcon_build_installs_executables(tmp_path):
         assert os.access(prefix / "lib" / "fd_active_recog" / name, os.X_OK), name
     assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / "fd_active_recog").is_file()
     assert (prefix / "share" / "fd_active_recog" / "config" / "objects.yaml").is_file()
-    assert list(prefix.glob("lib/python3*/site-packages/fd_active_recog/sim/urdf/rx90.urdf"))
+    assert (prefix / "share" / "fd_active_recog" / "sim" / "urdf" / "rx90.urdf").is_file()
     site = next(prefix.glob("lib/python3*/site-packages"))
+    if symlink:
+        # A symlink install runs the package from its build folder (colcon's setup scripts put it
+        # on PYTHONPATH), which links back to the sources.
+        link = next(site.glob("*.egg-link"))
+        site = Path(link.read_text().splitlines()[0])
+    # The simulator imports from the install (not from this checkout) and finds its robot description.
+    probe = "import fd_active_recog.sim.scene as s; print(s.__file__); print(s.URDF.is_file())"
+    out = subprocess.run([sys.executable, "-c", probe], env={**env, "PYTHONPATH": str(site)}, capture_output=True,
+                         text=True, check=True, cwd=tmp_path)
+    module, found = out.stdout.split()[-2:]
+    assert module.startswith(str(tmp_path)) and found == "True", out.stdout
     out = subprocess.run(
         [str(exe), "build-db", "--help"], env={**env, "PYTHONPATH": str(site)}, capture_output=True, text=True,
         check=True, cwd=tmp_path,

@@ -10,7 +10,6 @@ TinyRenderer, which also gives ground-truth segmentation.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pybullet as p
@@ -18,8 +17,9 @@ import pybullet as p
 from ..geometry.camera import CameraIntrinsics
 from ..geometry.frames import invert_transform, make_transform
 from ..objects.models import ObjectModel
+from ..paths import installed_file
 
-URDF = Path(__file__).resolve().parent / "urdf" / "rx90.urdf"
+URDF = installed_file("sim", "urdf/rx90.urdf")
 OPTICAL_TO_GL = np.diag([1.0, -1.0, -1.0, 1.0])
 READY = np.radians([0.0, 35.0, 70.0, 0.0, 60.0, 0.0])  # bent, camera looking down and forward
 
