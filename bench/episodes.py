@@ -20,10 +20,10 @@ from dataclasses import replace
 import numpy as np
 from common import CAMERA, ROOT, table
 
-from fd_active_recog.active.engine import ActiveParams, Engine
 from fd_active_recog.active.episodes import VirtualCamera, random_truth, run_episode, summarise_episodes
 from fd_active_recog.objects.models import rebuild_models
 from fd_active_recog.paths import cache_dir
+from fd_active_recog.pipeline import ActiveParams, make_engine
 from fd_active_recog.silhouette.database import load_or_build
 
 
@@ -34,7 +34,7 @@ def run_set(config_name: str, trials: int, seed: int, min_views: int) -> list[di
     params = replace(ActiveParams(), min_views=min_views)
     rows = []
     for planner in ("nbv", "random", "fixed"):
-        engine = Engine(db, params, planner=planner, seed=seed, models=models)
+        engine = make_engine(db, params, planner=planner, seed=seed, models=models)
         starts = engine.sphere.directions[engine.reachability.mask(engine.sphere.directions)]
         rng = np.random.default_rng(seed)  # the same episodes for every planner
         outcomes = []

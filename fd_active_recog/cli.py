@@ -29,6 +29,7 @@ from .geometry.viewsphere import view_sphere_for_count
 from .io.images import read_image
 from .objects.models import ObjectModel, OnMissing, load_mesh_model, load_objects_config, rebuild_models
 from .paths import cache_dir, default_config_path
+from .pipeline import ActiveParams, make_engine
 from .silhouette.contour import ContourResult
 from .silhouette.database import (
     BuildSettings,
@@ -221,7 +222,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Offline active-recognition episodes around rendered ground-truth objects."""
-    from .active.engine import ActiveParams, Engine
     from .active.episodes import VirtualCamera, random_truth, run_episode, summarise_episodes
 
     if args.trials < 1:
@@ -242,7 +242,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             raise ConfigError(f"--objects not in the database: {unknown}")
         models = [m for m in models if m.name in args.objects]
     camera = intrinsics_for_fov(640, 480, 60.0)
-    engine = Engine(db, params, planner=args.planner, seed=args.seed, models=all_models)
+    engine = make_engine(db, params, planner=args.planner, seed=args.seed, models=all_models)
     rng = np.random.default_rng(args.seed)
     starts = engine.sphere.directions[engine.reachability.mask(engine.sphere.directions)]
     if len(starts) == 0:
@@ -273,10 +273,8 @@ def cmd_bag(args: argparse.Namespace) -> int:
         print(json.dumps(bag_info(args.bag)))
         return 0
     if args.bag_command == "recognize":
-        from .active.engine import ActiveParams, Engine
-
         db = load_database(args.db)
-        engine = Engine(db, ActiveParams.from_file(args.params), args.planner, 0,
+        engine = make_engine(db, ActiveParams.from_file(args.params), args.planner, 0,
                         rebuild_models(db.manifest, OnMissing.WARN, consequence="the final pose is not refined"))
         print(json.dumps(recognize_bag(args.bag, engine, args.image_topic, args.pose_topic, args.info_topic)))
         return 0

@@ -6,9 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fd_active_recog.active.engine import ActiveParams, Engine
+from fd_active_recog.active.cue import Hypothesis, View
 from fd_active_recog.active.episodes import Truth, VirtualCamera, run_episode
-from fd_active_recog.active.hypotheses import Hypothesis, HypothesisParams, HypothesisTracker, pair_energy
+from fd_active_recog.active.hypotheses import HypothesisParams, HypothesisTracker
 from fd_active_recog.active.nbv import (
     Planner,
     PlannerKind,
@@ -22,6 +22,8 @@ from fd_active_recog.errors import ConfigError
 from fd_active_recog.geometry.frames import look_at_rotation, make_transform, rotation_between
 from fd_active_recog.geometry.viewsphere import view_sphere_for_count
 from fd_active_recog.objects.models import load_mesh_model, model_from_entry, resolve_mesh_path
+from fd_active_recog.pipeline import ActiveParams, make_engine
+from fd_active_recog.silhouette.cue import SilhouetteCue, pair_energy
 from fd_active_recog.silhouette.database import BuildSettings, build_database
 
 
@@ -79,9 +81,7 @@ def test_energy_is_symmetric_and_zero_on_the_diagonal():
 
 
 def tracker_with(active_db, hyps):
-    from fd_active_recog.silhouette.recognizer import SingleViewRecognizer
-
-    tr = HypothesisTracker(active_db, SingleViewRecognizer(active_db).R_dbcam_obj)
+    tr = HypothesisTracker(active_db, [SilhouetteCue(active_db)])
     tr.hypotheses = hyps
     return tr
 
@@ -128,7 +128,7 @@ def test_baselines_pick_reachable_unvisited_views(active_db):
 
 def run(active_db, active_models, camera, name, start, R_world_obj=None, **overrides):
     params = ActiveParams(**overrides)
-    engine = Engine(active_db, params, planner=overrides.pop("planner", "nbv") if "planner" in overrides else "nbv")
+    engine = make_engine(active_db, params)
     rng = np.random.default_rng(5)
     truth = Truth(model(active_models, name), make_transform(np.eye(3) if R_world_obj is None else R_world_obj,
                                                              np.zeros(3)))
@@ -142,9 +142,6 @@ def end_on(direction):
 
 
 def test_an_ambiguous_pair_is_resolved_by_the_planned_view(active_db, active_models, camera):
-    from fd_active_recog.active.hypotheses import Observation
-    from fd_active_recog.silhouette.recognizer import SingleViewRecognizer, scene_contour
-
     names = active_db.object_names
     first = np.array([0.0, 0.0, 1.0])
     # A sphere, and a cylinder whose axis points at the first camera: both discs from there.
@@ -159,9 +156,8 @@ def test_an_ambiguous_pair_is_resolved_by_the_planned_view(active_db, active_mod
     vcam = VirtualCamera(Truth(cylinder, np.eye(4)), camera, Reachability(elevation_min_deg=-90),
                          np.random.default_rng(0))
     image, T = vcam.capture(camera_pose(np.zeros(3), plan.direction, 0.45))
-    contour = SingleViewRecognizer(active_db).recognize(image, camera).contour
-    scene = scene_contour(contour.polygon, camera, active_db.n_samples)
-    costs = tr.score([sph, cyl], Observation(scene, scene.Z[active_db.k_index], T))
+    evidence = SilhouetteCue(active_db).propose(View(image, camera, T)).evidence
+    costs = tr.view_cost([sph, cyl], [evidence])
     assert costs[1] + 10 < costs[0]
 
 
@@ -226,7 +222,7 @@ def test_stop_rule_no_reachable_view(active_db, active_models, camera):
 
 
 def test_no_object_in_view(active_db, camera):
-    engine = Engine(active_db)
+    engine = make_engine(active_db)
     step = engine.observe(np.full((480, 640, 3), 40, np.uint8), camera, camera_pose(np.zeros(3), [0, 0, 1.0], 0.45))
     assert step.stop_reason == "no_object" and engine.next_view() is None
     assert engine.result().object is None and not engine.result().success
@@ -235,7 +231,7 @@ def test_no_object_in_view(active_db, camera):
 
 
 def test_an_arm_that_stops_short_teaches_reachability(active_db, active_models, camera):
-    engine = Engine(active_db, ActiveParams())
+    engine = make_engine(active_db, ActiveParams())
     rng = np.random.default_rng(0)
     vcam = VirtualCamera(Truth(model(active_models, "bunny"), np.eye(4)), camera, Reachability(), rng)
     image, T = vcam.capture(camera_pose(np.zeros(3), np.array([0.5, 0.5, 0.7]), 0.45))
@@ -289,28 +285,25 @@ def bunny_camera(active_models, camera):
 
 
 def observe_view(active_db, camera, vcam, direction):
-    from fd_active_recog.active.hypotheses import Observation
-    from fd_active_recog.silhouette.recognizer import SingleViewRecognizer, scene_contour
-
+    """(camera pose, the silhouette cue's evidence as one view's evidence list, its candidates)."""
     image, T = vcam.capture(camera_pose(np.zeros(3), direction / np.linalg.norm(direction), 0.45))
-    single = SingleViewRecognizer(active_db).recognize(image, camera)
-    scene = scene_contour(single.contour.polygon, camera, active_db.n_samples)
-    return Observation(scene, scene.Z[active_db.k_index], T), single.candidates
+    proposal = SilhouetteCue(active_db).propose(View(image, camera, T))
+    return T, [proposal.evidence], proposal.candidates
 
 
 def test_a_late_hypothesis_is_scored_on_earlier_views_and_poses_fuse(active_db, active_models, camera):
     vcam = bunny_camera(active_models, camera)
     tr = tracker_with(active_db, [])
-    obs1, _ = observe_view(active_db, camera, vcam, np.array([0.6, 0.2, 0.7]))
-    tr.add_view(obs1, [])  # as if the first view's candidates had all been pruned wrongly
+    T1, seen1, _ = observe_view(active_db, camera, vcam, np.array([0.6, 0.2, 0.7]))
+    tr.add_view(T1, seen1, [])  # as if the first view's candidates had all been pruned wrongly
     assert tr.hypotheses == []
-    obs2, cands2 = observe_view(active_db, camera, vcam, np.array([-0.3, 0.6, 0.6]))
-    tr.add_view(obs2, cands2)
+    T2, seen2, cands2 = observe_view(active_db, camera, vcam, np.array([-0.3, 0.6, 0.6]))
+    tr.add_view(T2, seen2, cands2)
     best = tr.hypotheses[0]
     assert best.object == "bunny" and len(best.costs) == 2 and best.born == 1
     assert best.costs[0] < 10  # the true pose also explains the view it did not come from
-    obs3, cands3 = observe_view(active_db, camera, vcam, np.array([0.1, -0.7, 0.7]))
-    tr.add_view(obs3, cands3)
+    T3, seen3, cands3 = observe_view(active_db, camera, vcam, np.array([0.1, -0.7, 0.7]))
+    tr.add_view(T3, seen3, cands3)
     best = tr.hypotheses[0]
     assert best.object == "bunny" and len(best.estimates) >= 2  # fused with another view's estimate
     from fd_active_recog.geometry.frames import rotation_angle_deg
@@ -324,19 +317,19 @@ def test_a_late_hypothesis_is_scored_on_earlier_views_and_poses_fuse(active_db, 
 def test_duplicates_are_not_added_twice(active_db, active_models, camera):
     vcam = bunny_camera(active_models, camera)
     tr = tracker_with(active_db, [])
-    obs, cands = observe_view(active_db, camera, vcam, np.array([0.6, 0.2, 0.7]))
-    tr.add_view(obs, cands)
+    T, seen, cands = observe_view(active_db, camera, vcam, np.array([0.6, 0.2, 0.7]))
+    tr.add_view(T, seen, cands)
     n = len(tr.hypotheses)
-    tr.add_view(obs, cands)  # the same view again brings nothing new
+    tr.add_view(T, seen, cands)  # the same view again brings nothing new
     assert len(tr.hypotheses) <= n
 
 
 def test_hypothesis_rotation_agrees_with_the_sphere_alignment(active_db, active_models, camera):
     vcam = bunny_camera(active_models, camera)
     d = np.array([0.6, 0.2, 0.7]) / np.linalg.norm([0.6, 0.2, 0.7])
-    obs, cands = observe_view(active_db, camera, vcam, d)
+    T, _, cands = observe_view(active_db, camera, vcam, d)
     tr = tracker_with(active_db, [])
-    h = tr.from_candidates(cands[:1], obs.T_world_cam, 0)[0]
+    h = tr.from_candidates(cands[:1], T, 0)[0]
     n_model = active_db.directions[cands[0].view]
     # (12)-(15): R1 takes the candidate's model viewpoint onto the camera's scene position; the
     # hypothesis rotation (model frame -> world) does the same up to the database's view spacing.
@@ -360,7 +353,7 @@ def test_poses_of_one_object_that_no_view_separates_are_a_settled_answer(active_
     tilted = rotation_between(np.array([0, 0, 1.0]), np.array([1.0, 0, 0]))
 
     def answer(second: str) -> bool:
-        engine = Engine(active_db, ActiveParams(final_refine=False))
+        engine = make_engine(active_db, ActiveParams(final_refine=False))
         engine.tracker.hypotheses = [
             Hypothesis(names.index("cylinder"), "cylinder", np.eye(3), np.zeros(3), costs=[0.1]),
             Hypothesis(names.index(second), second, tilted, np.zeros(3), costs=[0.3]),

@@ -17,7 +17,6 @@ from test_ros_nodes import (  # noqa: F401  (the shared `world` fixture too)
     world,  # noqa: F401
 )
 
-from fd_active_recog.active.engine import Engine
 from fd_active_recog.active.nbv import camera_pose
 from fd_active_recog.active.replay import recognize_bag
 from fd_active_recog.cli import main
@@ -26,6 +25,7 @@ from fd_active_recog.geometry.camera import intrinsics_for_fov
 from fd_active_recog.geometry.frames import rotation_angle_deg
 from fd_active_recog.io.bags import SegmentedBagWriter, bag_info, read_frames, typestore
 from fd_active_recog.objects.models import rebuild_models
+from fd_active_recog.pipeline import make_engine
 from fd_active_recog.silhouette.database import load_database
 
 
@@ -111,7 +111,7 @@ def test_offline_recognition_of_a_bag(tmp_path, bunny_db, storage, compressed):
     assert sum(t["count"] for t in info["topics"].values()) == 18
     frames, used = read_frames(tmp_path / "b")
     assert len(frames) == 6 and used == []
-    doc = recognize_bag(tmp_path / "b", Engine(db, models=models))
+    doc = recognize_bag(tmp_path / "b", make_engine(db, models=models))
     assert doc["object"] == "bunny"
     T = np.array(doc["object_pose"]["matrix"])
     assert rotation_angle_deg(T[:3, :3], np.eye(3)) < 10  # the truth is the identity pose
@@ -136,7 +136,7 @@ def test_zstd_compressed_bags_as_ros2_bag_record_writes_them(tmp_path, bunny_db,
     w.close()
     frames, _ = read_frames(tmp_path / "z")
     assert len(frames) == 6
-    assert recognize_bag(tmp_path / "z", Engine(db, models=models))["object"] == "bunny"
+    assert recognize_bag(tmp_path / "z", make_engine(db, models=models))["object"] == "bunny"
 
 
 def test_poses_on_their_own_clock_pair_with_images_taken_standing_still(tmp_path, bunny_db):
@@ -146,7 +146,7 @@ def test_poses_on_their_own_clock_pair_with_images_taken_standing_still(tmp_path
     # Poses 40 ms before each image, 100 ms apart: images 2 (the camera moves after it) and 5 (no
     # later pose) cannot be placed; the other four sit in still stretches.
     assert len(frames) == 4
-    assert recognize_bag(tmp_path / "o", Engine(db, models=models))["object"] == "bunny"
+    assert recognize_bag(tmp_path / "o", make_engine(db, models=models))["object"] == "bunny"
 
 
 def test_one_undecodable_frame_is_skipped_not_fatal(tmp_path, bunny_db):

@@ -155,7 +155,7 @@ def test_parameter_file_matches_the_defaults_and_bad_keys_fail(tmp_path):
         (tmp_path / "t.yaml").write_text(f"recognizer: {text}")
         with pytest.raises(ConfigError, match=key):
             RecognizerParams.from_file(str(tmp_path / "t.yaml"))
-    from fd_active_recog.active.engine import ActiveParams
+    from fd_active_recog.pipeline import ActiveParams
 
     for text, key in [("{max_views: two}", "max_views"), ("{planner: {min_energy: x}}", "min_energy"),
                       ("{reachability: {table: [[1, 0]]}}", "reachability"), ("{recognizer: 3}", "recognizer"),

@@ -6,41 +6,33 @@ differ only in where images come from and where the requested camera poses go.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..config import params_from_mapping, read_param_block
 from ..errors import ConfigError
 from ..geometry.camera import CameraIntrinsics
 from ..geometry.frames import make_transform, own_from_centred
 from ..objects.models import ObjectModel
-from ..silhouette.database import Database
-from ..silhouette.recognizer import RecognizerParams, SingleViewRecognizer, Timer
-from ..silhouette.refine import ObservedView, RefineParams, refine_pose
-from .hypotheses import HypothesisParams, HypothesisTracker, Observation
+from ..timing import Timer
+from .cue import Catalogue, Cue, Proposal, View
+from .hypotheses import HypothesisParams, HypothesisTracker
 from .nbv import Plan, Planner, PlannerKind, PlannerParams, Reachability, camera_pose
 from .stop_reasons import SETTLING, StopReason
 
-# Wider single-view candidate sets than for one-shot recognition: the views decide.
-ACTIVE_RECOGNIZER = {"fine_ratio": 6.0, "fine_floor": 0.02, "max_candidates": 20}
-
 
 @dataclass(frozen=True)
-class ActiveParams:
-    """Stop rules and the pieces of an episode."""
+class EpisodeParams:
+    """Stop rules and the cue-independent pieces of an episode (see pipeline.ActiveParams for the file)."""
 
     max_views: int = 6
     min_views: int = 2  # a settled answer is confirmed from another view first (max_views still rules)
     confidence_margin: float = 6.0  # best class ahead of the next by this much cost: stop
     planner: PlannerParams = field(default_factory=PlannerParams)
     hypotheses: HypothesisParams = field(default_factory=HypothesisParams)
-    recognizer: RecognizerParams = field(default_factory=lambda: RecognizerParams(**ACTIVE_RECOGNIZER))
     reachability: Reachability = field(default_factory=Reachability)
-    final_refine: bool = True  # refine the result's pose on the seen silhouettes (needs the meshes)
-    refine: RefineParams = field(default_factory=RefineParams)
 
     def __post_init__(self) -> None:
         if self.max_views < 1:
@@ -49,27 +41,6 @@ class ActiveParams:
             raise ConfigError(f"min_views must be >= 1, got {self.min_views}")
         if self.confidence_margin <= 0:
             raise ConfigError("confidence_margin must be positive")
-
-    @classmethod
-    def from_dict(cls, doc: dict | None) -> ActiveParams:
-        """From a mapping such as config/active.yaml."""
-        def block(kind: type, name: str):
-            return lambda d: params_from_mapping(kind, d, f"active.{name}")
-
-        def recognizer(d):
-            if d is not None and not isinstance(d, dict):
-                raise ConfigError(f"active.recognizer must be a mapping, got {type(d).__name__}")
-            return RecognizerParams.from_dict({**ACTIVE_RECOGNIZER, **(d or {})})
-
-        return params_from_mapping(
-            cls, doc, "active", planner=block(PlannerParams, "planner"),
-            hypotheses=block(HypothesisParams, "hypotheses"), recognizer=recognizer,
-            reachability=Reachability.from_dict, refine=block(RefineParams, "refine"))
-
-    @classmethod
-    def from_file(cls, path: str | Path | None) -> ActiveParams:
-        """From a YAML file such as config/active.yaml (its `active:` block); the defaults for None."""
-        return cls.from_dict(read_param_block(path, "active")) if path else cls()
 
 
 @dataclass
@@ -139,17 +110,21 @@ class Engine:
 
     def __init__(
         self,
-        db: Database,
-        params: ActiveParams = ActiveParams(),
+        catalogue: Catalogue,
+        cues: Sequence[Cue],
+        params: EpisodeParams = EpisodeParams(),
         planner: str = PlannerKind.NBV,
         seed: int = 0,
         models: list[ObjectModel | None] | None = None,
     ):
-        self.db = db
-        self.models = models  # meshes in database order (None where missing), for the final pose refinement
+        """`cues` in order of precedence: the first one's flags and objects describe each view."""
+        if not cues:
+            raise ConfigError("an engine needs at least one cue")
+        self.catalogue = catalogue
+        self.cues = list(cues)
+        self.models = models  # meshes in catalogue order (None where missing), for the final pose refinement
         self.params = params
-        self.recognizer = SingleViewRecognizer(db, params.recognizer)
-        self.sphere = db.sphere
+        self.sphere = catalogue.sphere
         self.planner_kind = planner
         self.seed = seed
         self.reset()
@@ -158,13 +133,13 @@ class Engine:
         """Forget the current episode."""
         self.reachability = Reachability(**{**self.params.reachability.__dict__, "blocked": []})
         self.planner = Planner(self.planner_kind, self.sphere, self.reachability, self.params.planner, self.seed)
-        self.tracker = HypothesisTracker(self.db, self.recognizer.R_dbcam_obj, self.params.hypotheses)
+        self.tracker = HypothesisTracker(self.catalogue, self.cues, self.params.hypotheses)
         self.steps: list[Step] = []
         self.visited: list[np.ndarray] = []
         self.requested: np.ndarray | None = None
         self._next: np.ndarray | None = None
         self.stop_reason: StopReason | None = None
-        self.seen: list[ObservedView] = []
+        self.seen: list[tuple[View, Proposal]] = []  # the views some cue could use, with the first cue's proposal
         self._result: Result | None = None
 
     @property
@@ -183,15 +158,15 @@ class Engine:
         if self.done:
             raise ConfigError(f"episode already finished ({self.stop_reason}); call reset() first")
         timer = Timer()
-        single = self.recognizer.recognize(image, camera, distance)
+        view = View(image, camera, T_world_cam, distance)
+        proposals = [cue.propose(view) for cue in self.cues]
         timer.lap("recognize")
         k = len(self.steps)
         self.learn_reachability(T_world_cam)
-        if single.scene is not None:  # set whenever the image gave a usable contour
-            scene = single.scene
-            obs = Observation(scene, scene.Z[self.db.k_index], T_world_cam)
-            self.tracker.add_view(obs, single.candidates)
-            self.seen.append(ObservedView(single.contour.mask, camera, np.asarray(T_world_cam, float)))
+        evidence = [p.evidence for p in proposals]
+        if any(e is not None for e in evidence):
+            self.tracker.add_view(T_world_cam, evidence, [c for p in proposals for c in p.candidates])
+            self.seen.append((view, proposals[0]))
         timer.lap("update")
         centre = self.centre_estimate()
         if centre is not None:
@@ -208,8 +183,8 @@ class Engine:
         step = Step(
             index=k,
             T_world_cam=np.asarray(T_world_cam, float),
-            flags=single.flags,
-            single_view_objects=single.objects,
+            flags=proposals[0].flags,
+            single_view_objects=proposals[0].objects,
             hypotheses=[h.to_json() for h in self.tracker.hypotheses[:8]],
             classes=[{"object": c[0].object, "cost": c[0].cost, "members": len(c)} for c in classes[:8]],
             plan=plan,
@@ -276,14 +251,18 @@ class Engine:
         if not hyps:
             return Result(None, None, None, self.stop_reason, self.steps, False)
         best = hyps[0]
-        centre = self.db.centres[best.object_index]
+        centre = self.catalogue.centres[best.object_index]
         T_world_centred = make_transform(best.R_world_obj, best.centre_world)
         refined = None
         m = self.models[best.object_index] if self.models is not None else None
-        if self.params.final_refine and m is not None and self.seen:
-            T_world_centred, before, after = refine_pose(m.vertices, m.faces, T_world_centred, self.seen,
-                                                         self.params.refine, closed=m.closed)
-            refined = {"iou_before": round(before, 4), "iou_after": round(after, 4)}
+        for i, cue in enumerate(self.cues if m is not None else []):
+            # The first cue that refines poses refines the result, on every view it saw.
+            seen = [view[i] for view in self.tracker.observations if view[i] is not None]
+            fit = cue.refine(m, T_world_centred, seen)
+            if fit is not None:
+                T_world_centred, before, after = fit
+                refined = {"iou_before": round(before, 4), "iou_after": round(after, 4)}
+                break
         classes = self.tracker.classes(self.sphere.directions)
         plausible = [c for c in classes if c[0].cost - classes[0][0].cost < self.params.confidence_margin]
         # Poses of one object that no reachable view can tell apart leave the answer settled: the

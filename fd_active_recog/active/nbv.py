@@ -1,5 +1,11 @@
-"""Next best view (A.3): sphere alignment (12)-(15), Fourier energy (16)-(18), reachability,
-and the baselines (random, fixed scan order) in the same code path."""
+"""Next best view (A.3): view energy (16)-(18) over the cues, reachability, and the baselines
+(random, fixed scan order) in the same code path.
+
+The sphere alignment (12)-(15) is here in the paper's form, but the planner does not call it:
+every world hypothesis carries R_world_obj, which is the alignment R1 of (14) for its candidate
+in closed form (viewpoint and in-plane rotation at once), and a cue predicts the view from a
+world direction d as R_world_obj^T d, which is (15) for every candidate direction in one product.
+"""
 
 from __future__ import annotations
 
@@ -14,7 +20,8 @@ from ..config import params_from_mapping
 from ..errors import ConfigError
 from ..geometry.frames import look_at_rotation, make_transform
 from ..geometry.viewsphere import ViewSphere
-from .hypotheses import Hypothesis, HypothesisTracker, pair_energy
+from .cue import Hypothesis
+from .hypotheses import HypothesisTracker
 from .stop_reasons import StopReason
 
 
@@ -262,8 +269,7 @@ class Planner:
         """
         if len(hyps) < 2:
             return np.zeros(len(directions)), 0
-        rows = tracker.predicted_rows(hyps, directions)
-        E = pair_energy(tracker.unit_moduli[rows], tracker.db.n_samples)  # (H, H, V)
+        E = tracker.pair_energy(hyps, directions)  # (H, H, V), the cues' energies summed
         iu = np.triu_indices(len(hyps), 1)
         pairs = E[iu]  # (P, V)
         separable = pairs.max(axis=1) > min_energy

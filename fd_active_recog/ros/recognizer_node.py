@@ -19,7 +19,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ..active.engine import ActiveParams, Engine, result_document
+from ..active.engine import Engine, result_document
 from ..active.nbv import PlannerKind
 from ..config import non_negative, positive
 from ..errors import FdError
@@ -32,6 +32,7 @@ from ..io.pose_pairing import (
     still_runs,
 )
 from ..objects.models import OnMissing, rebuild_models
+from ..pipeline import ActiveParams, make_engine
 from ..silhouette.database import load_database
 from .conversions import (
     array_to_image,
@@ -198,7 +199,7 @@ class RecognizerNode(Node):
             if bool(self._param("refine_pose")):
                 models = rebuild_models(db.manifest, OnMissing.WARN, self.get_logger().warn,
                                         "the final pose of that object is not refined")
-            self._engine = Engine(db, params, planner, int(self._param("seed")), models)
+            self._engine = make_engine(db, params, planner, int(self._param("seed")), models)
             self._engine_key = key
         return self._engine
 
@@ -298,8 +299,8 @@ def debug_overlay(image: np.ndarray, engine: Engine, img_msg: Image) -> Image:
     canvas = np.ascontiguousarray(image if image.ndim == 3 else np.dstack([image] * 3))
     if not engine.seen:
         return array_to_image(canvas, "rgb8", img_msg.header.frame_id, img_msg.header.stamp)
-    view = engine.seen[-1]
-    masks = [(view.mask, (0, 255, 0))]
+    view, proposal = engine.seen[-1]
+    masks = [(proposal.mask, (0, 255, 0))]
     best = engine.tracker.hypotheses[0] if engine.tracker.hypotheses else None
     m = engine.models[best.object_index] if best is not None and engine.models is not None else None
     if m is not None:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -14,6 +13,7 @@ from ..errors import ConfigError, ImageError
 from ..geometry.camera import CameraIntrinsics
 from ..geometry.frames import own_from_centred, project_to_rotation, rot_z, rotation_between, rotations_from_z
 from ..objects.models import ObjectModel
+from ..timing import Timer
 from .contour import ContourResult, SegmentationParams, extract_contour, resample_closed
 from .database import Database
 from .descriptors import fourier_descriptors, modulus_features
@@ -133,25 +133,6 @@ class ViewResult:
             "verified": self.verified,
             "timings_ms": self.timings_ms,
         }
-
-
-class Timer:
-    """Accumulates per-stage wall times in milliseconds."""
-
-    def __init__(self) -> None:
-        self.t0 = self.last = time.perf_counter()
-        self.ms: dict[str, float] = {}
-
-    def lap(self, stage: str) -> None:
-        """Close the current stage."""
-        now = time.perf_counter()
-        self.ms[stage] = self.ms.get(stage, 0.0) + (now - self.last) * 1e3
-        self.last = now
-
-    def done(self) -> dict[str, float]:
-        """Stage times plus the total."""
-        self.ms["total"] = (time.perf_counter() - self.t0) * 1e3
-        return {k: round(v, 4) for k, v in self.ms.items()}
 
 
 @dataclass
