@@ -1,5 +1,5 @@
 # Held-out objects: 19 meshes of pybullet_data that are not among the default objects and were
-# never looked at while designing (first measured in session 8). A check that nothing is tuned
+# never looked at while designing the defaults. A check that nothing is tuned
 # to the default objects:
 #   .venv/bin/python bench/single_view.py --objects config/heldout_set.yaml --seed 11 --views 320 \
 #       --chi 0.05 --skip-size-set --skip-baselines --skip-hard-set

@@ -12,7 +12,12 @@ os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
 from fd_active_recog.geometry.camera import intrinsics_for_fov  # noqa: E402
 from fd_active_recog.geometry.viewsphere import view_sphere_for_count  # noqa: E402
-from fd_active_recog.objects.models import load_mesh_model, model_from_entry, resolve_mesh_path  # noqa: E402
+from fd_active_recog.objects.models import (  # noqa: E402
+    load_mesh_model,
+    load_objects_config,
+    model_from_entry,
+    resolve_mesh_path,
+)
 from fd_active_recog.silhouette.database import BuildSettings, build_database  # noqa: E402
 
 
@@ -44,3 +49,26 @@ def small_db(models):
 @pytest.fixture()
 def rng():
     return np.random.default_rng(1234)
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory):
+    """A folder with a small objects config and its database, for the node tests."""
+    from ros_harness import OBJECTS
+
+    d = tmp_path_factory.mktemp("ros")
+    (d / "objects.yaml").write_text(OBJECTS)
+    models, _ = load_objects_config(d / "objects.yaml")
+    db = build_database(models, view_sphere_for_count(320), BuildSettings(chi=0.5, clusters=20), progress=False)
+    db.save(d / "db.npz")
+    return d
+
+
+@pytest.fixture()
+def ros(tmp_path):
+    """A DDS domain of this test's own, closed (every node stopped) at the end."""
+    from ros_harness import RosSession
+
+    session = RosSession(tmp_path)
+    yield session
+    session.close()

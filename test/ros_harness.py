@@ -108,3 +108,27 @@ class RosSession:
             self.stop(proc)
         self.node.destroy_node()
         rclpy.shutdown(context=self.context)
+
+
+OBJECTS = """
+objects:
+  - {name: bunny, mesh: "pybullet_data://bunny.obj", size: 0.18}
+  - {name: duck, mesh: "pybullet_data://duck.obj", size: 0.16, up_axis: y}
+  - {name: cube, primitive: {type: cube, size: 0.10}}
+  - {name: cone, primitive: {type: cone, radius: 0.05, height: 0.14}}
+"""
+
+
+def camera(ros, world, obj, *extra, wait_topic="/camera/pose"):
+    """Start a virtual camera and wait until it publishes (rendering start-up varies with load)."""
+    from geometry_msgs.msg import PoseStamped
+
+    proc = ros.start("fd-virtual-camera", "-p", f"config:={world / 'objects.yaml'}", "-p", f"object:={obj}",
+                     "-p", "seed:=4", *extra)
+    if wait_topic:
+        ros.wait_for_message(wait_topic, PoseStamped)
+    return proc
+
+
+def recognizer(ros, world, *extra):
+    return ros.start("fd-recognizer", "-p", f"database:={world / 'db.npz'}", *extra)

@@ -29,24 +29,31 @@ class CameraSourceNode(Node):
     OpenGL context, a pybullet client) and calls `publish_frame` at the node's rate.
     """
 
+    RATE = 10.0  # frames per second by default
+    NOISE = 3.0  # sensor noise sigma by default, grey levels
     EXTRA_PARAMETERS: dict[str, Param] = {}  # a subclass's own parameters
 
-    def __init__(self, name: str, rate: float, noise: float, with_depth: bool, **kwargs) -> None:
-        super().__init__(name, **kwargs)
-        self._spec = {
-            "config": Param(str(default_config_path()), description="objects YAML"),
+    @classmethod
+    def parameter_spec(cls) -> dict[str, Param]:
+        """Every parameter of the node, common and the subclass's own, with its default and rule."""
+        return {
+            "config": Param("", description="objects YAML; empty: the bundled config/objects.yaml"),
             "object": Param("", description="object to show; empty: a random object of the config"),
             "seed": Param(0, lambda v: v >= 0, "an integer >= 0"),
-            "rate": Param(rate, lambda v: 0 < v <= 100, "in (0, 100] Hz"),
+            "rate": Param(cls.RATE, lambda v: 0 < v <= 100, "in (0, 100] Hz"),
             "width": Param(640, lambda v: 16 <= v <= 8192, "between 16 and 8192 pixels"),
             "height": Param(480, lambda v: 16 <= v <= 8192, "between 16 and 8192 pixels"),
             "hfov_deg": Param(60.0, lambda v: 1 <= v <= 170, "between 1 and 170 degrees"),
-            "noise": Param(noise, non_negative, ">= 0 (grey levels)"),
+            "noise": Param(cls.NOISE, non_negative, ">= 0 (grey levels)"),
             "frame_id": Param("camera_optical", bool, "a frame name"),
             "world_frame": Param("world", bool, "a frame name"),
             "reliable": Param(False, description="reliable camera streams (e.g. for lossless recording)"),
-            **self.EXTRA_PARAMETERS,
+            **cls.EXTRA_PARAMETERS,
         }
+
+    def __init__(self, name: str, with_depth: bool, **kwargs) -> None:
+        super().__init__(name, **kwargs)
+        self._spec = self.parameter_spec()
         declare_checked(self, self._spec)
         self.rng = np.random.default_rng(int(self.param("seed")))
         self.model = self._choose_model()

@@ -33,7 +33,7 @@ class VirtualCameraNode(CameraSourceNode):
     }
 
     def __init__(self, **kwargs) -> None:
-        super().__init__("virtual_camera", rate=10.0, noise=3.0, with_depth=False, **kwargs)
+        super().__init__("virtual_camera", with_depth=False, **kwargs)
         self.truth = Truth(self.model, make_transform(random_rotation(self.rng), np.zeros(3)))
         self.reach = Reachability(
             elevation_min_deg=float(self.param("elevation_min_deg")),

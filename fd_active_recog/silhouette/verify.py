@@ -119,8 +119,8 @@ def silhouette_moments(mask: np.ndarray) -> tuple[float, np.ndarray]:
 
 # Trial rotations of the coarse search, about camera axes: the three axes both ways, and the two
 # diagonals of the image plane both ways. Along the axes alone the search stalled where the
-# silhouette improves only under a tilt about a diagonal (a flat bar lying across the image, the
-# toy cylinder of two bench misses): each axis move alone also turns the outline in the image.
+# silhouette improves only under a tilt about a diagonal (a flat bar lying across the image): each
+# axis move alone also turns the outline in the image (docs/design.md has the cases).
 _DIAGONAL = np.sqrt(0.5)
 ROTATION_MOVES = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1],
                            [_DIAGONAL, _DIAGONAL, 0], [-_DIAGONAL, -_DIAGONAL, 0],
@@ -130,7 +130,7 @@ ROTATION_MOVES = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 
 # Two starts are one start when their silhouettes agree here and after a quarter turn about the
 # camera's x and y axes: a pose and its symmetric copy (the toy cylinder turned 180 degrees about
 # its axis) cast the same silhouette from every side, a depth-reversed twin only from this one.
-# Without this, four symmetric copies of one wrong pose took every start of a bench miss.
+# Without this, symmetric copies of one wrong pose can take every start.
 PROBE_TURNS = np.stack([np.eye(3), *Rotation.from_rotvec([[np.pi / 2, 0, 0], [0, np.pi / 2, 0]]).as_matrix()])
 SAME_START_IOU = 0.998
 

@@ -51,6 +51,8 @@ def resting_pose(model, rng: np.random.Generator, yaw: float | None = None) -> n
 class SimArmNode(CameraSourceNode):
     """pybullet arm + camera behind the camera topics and `next_view`."""
 
+    RATE = 5.0  # TinyRenderer at 640x480 takes about 0.1 s a frame
+    NOISE = 2.0
     EXTRA_PARAMETERS = {
         "base_xy": Param([-0.5, 0.0], finite_vector(2), "two numbers (metres)"),
         "joint_speed": Param(1.5, positive, "positive (rad/s of the fastest joint)"),
@@ -59,7 +61,7 @@ class SimArmNode(CameraSourceNode):
     }
 
     def __init__(self, **kwargs) -> None:
-        super().__init__("sim_arm", rate=5.0, noise=2.0, with_depth=True, **kwargs)
+        super().__init__("sim_arm", with_depth=True, **kwargs)
         self.T_world_centred = resting_pose(self.model, self.rng)
         self.joints_pub = self.create_publisher(JointState, "joint_states", COMMAND)
         # The simulator's truth, for demos and benchmarks: object name and its own frame in world.

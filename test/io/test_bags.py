@@ -9,13 +9,7 @@ import time
 import cv2
 import numpy as np
 import pytest
-from ros_harness import BIN, RosSession
-from test_ros_nodes import (  # noqa: F401  (the shared `world` fixture too)
-    OBJECTS,
-    camera,
-    recognizer,
-    world,  # noqa: F401
-)
+from ros_harness import BIN, camera, recognizer
 
 from fd_active_recog.active.nbv import camera_pose
 from fd_active_recog.active.replay import recognize_bag
@@ -95,7 +89,7 @@ def synthetic_bag(path, storage="mcap", compressed=False, segment_seconds=60.0, 
 
 
 @pytest.fixture(scope="module")
-def bunny_db(world):  # noqa: F811
+def bunny_db(world):
     db = load_database(world / "db.npz")
     return db, rebuild_models(db.manifest)
 
@@ -210,11 +204,6 @@ def test_bad_bags_give_clear_errors(tmp_path, bunny_db, capsys):
         assert err.startswith("fd-active-recog: error:") and "Traceback" not in err
 
 
-@pytest.fixture()
-def ros(tmp_path):
-    session = RosSession(tmp_path)
-    yield session
-    session.close()
 
 
 def start_recorder(ros, out, *extra):
@@ -226,7 +215,7 @@ def start_recorder(ros, out, *extra):
     return proc
 
 
-def test_a_killed_recorder_leaves_a_readable_bag(ros, world):  # noqa: F811
+def test_a_killed_recorder_leaves_a_readable_bag(ros, world):
     camera(ros, world, "bunny", "-p", "reliable:=true")
     rec = start_recorder(ros, ros.tmp / "k")
     time.sleep(4.0)
@@ -238,7 +227,7 @@ def test_a_killed_recorder_leaves_a_readable_bag(ros, world):  # noqa: F811
     assert len(frames) > 5
 
 
-def test_record_an_episode_then_recognise_offline_and_replay_live(ros, world):  # noqa: F811
+def test_record_an_episode_then_recognise_offline_and_replay_live(ros, world):
     camera(ros, world, "duck", "-p", "reliable:=true")
     recognizer(ros, world)
     rec = start_recorder(ros, ros.tmp / "ep")
@@ -310,7 +299,7 @@ def test_play_with_rate_offset_remap_and_loop(ros, bunny_db):
     assert main(["bag", "play", str(ros.tmp / "p"), "--rate", "0"]) == 2
 
 
-def test_sigterm_closes_the_bag_cleanly(ros, world):  # noqa: F811
+def test_sigterm_closes_the_bag_cleanly(ros, world):
     camera(ros, world, "bunny", "-p", "reliable:=true")
     rec = start_recorder(ros, ros.tmp / "term", "--topics", "camera/image_raw", "camera/pose")
     time.sleep(3.0)

@@ -5,51 +5,9 @@ import time
 
 import numpy as np
 import pytest
-from ros_harness import RosSession
+from ros_harness import camera, recognizer
 
-from fd_active_recog.geometry.viewsphere import view_sphere_for_count
 from fd_active_recog.objects.models import load_objects_config
-from fd_active_recog.silhouette.database import BuildSettings, build_database
-
-OBJECTS = """
-objects:
-  - {name: bunny, mesh: "pybullet_data://bunny.obj", size: 0.18}
-  - {name: duck, mesh: "pybullet_data://duck.obj", size: 0.16, up_axis: y}
-  - {name: cube, primitive: {type: cube, size: 0.10}}
-  - {name: cone, primitive: {type: cone, radius: 0.05, height: 0.14}}
-"""
-
-
-@pytest.fixture(scope="module")
-def world(tmp_path_factory):
-    d = tmp_path_factory.mktemp("ros")
-    (d / "objects.yaml").write_text(OBJECTS)
-    models, _ = load_objects_config(d / "objects.yaml")
-    db = build_database(models, view_sphere_for_count(320), BuildSettings(chi=0.5, clusters=20), progress=False)
-    db.save(d / "db.npz")
-    return d
-
-
-@pytest.fixture()
-def ros(tmp_path):
-    session = RosSession(tmp_path)
-    yield session
-    session.close()
-
-
-def camera(ros, world, obj, *extra, wait_topic="/camera/pose"):
-    """Start a virtual camera and wait until it publishes (rendering start-up varies with load)."""
-    from geometry_msgs.msg import PoseStamped
-
-    proc = ros.start("fd-virtual-camera", "-p", f"config:={world / 'objects.yaml'}", "-p", f"object:={obj}",
-                     "-p", "seed:=4", *extra)
-    if wait_topic:
-        ros.wait_for_message(wait_topic, PoseStamped)
-    return proc
-
-
-def recognizer(ros, world, *extra):
-    return ros.start("fd-recognizer", "-p", f"database:={world / 'db.npz'}", *extra)
 
 
 @pytest.mark.parametrize("obj,planner", [("bunny", "nbv"), ("duck", "random"), ("cube", "fixed")])
@@ -62,7 +20,6 @@ def test_full_episode(ros, world, obj, planner):
     T = np.array(doc["object_pose"]["matrix"])
     assert T.shape == (4, 4) and len(doc["object_pose"]["orientation"]) == 4
     # the object's centre sits at the world origin in the virtual camera's world
-    from fd_active_recog.objects.models import load_objects_config
 
     model = next(m for m in load_objects_config(world / "objects.yaml")[0] if m.name == obj)
     assert np.linalg.norm(T[:3, :3] @ model.centre + T[:3, 3]) < 0.02

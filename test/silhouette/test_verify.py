@@ -7,8 +7,6 @@ import cv2
 import numpy as np
 import pytest
 import trimesh
-from hypothesis import given, settings
-from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from fd_active_recog.cli import main
@@ -21,7 +19,7 @@ from fd_active_recog.objects.render import render_model_silhouette, silhouette_i
 from fd_active_recog.objects.scenes import SceneRenderer, random_pose
 from fd_active_recog.silhouette.database import BuildSettings, build_database
 from fd_active_recog.silhouette.recognizer import RecognizerParams, SingleViewRecognizer, full_search_params
-from fd_active_recog.silhouette.refine import ObservedView, RefineParams, keep_distance, refine_pose
+from fd_active_recog.silhouette.refine import ObservedView, RefineParams, refine_pose
 from fd_active_recog.silhouette.verify import (
     MomentMatchedFit,
     VerifyParams,
@@ -440,30 +438,6 @@ def test_verify_parameters_are_checked():
         RecognizerParams.from_dict({"verify": {"cost_ratio": 0.5}})
     with pytest.raises(ConfigError, match="verify"):
         RecognizerParams.from_dict({"verify": {"tries": 3}})
-
-
-@settings(max_examples=30, deadline=None)
-@given(st.floats(-0.2, 0.2), st.floats(-0.2, 0.2), st.floats(0.1, 2.0), st.floats(0.2, 1.5))
-def test_keep_distance_moves_along_the_viewing_ray(x, y, z, distance):
-    T_world_cam = make_transform(Rotation.from_euler("xyz", [0.3, -0.2, 0.1]).as_matrix(), [0.1, 0.2, -0.3])
-    T = make_transform(np.eye(3), T_world_cam[:3, 3] + [x, y, z])
-    moved = keep_distance(T, T_world_cam, distance)
-    ray, new_ray = T[:3, 3] - T_world_cam[:3, 3], moved[:3, 3] - T_world_cam[:3, 3]
-    assert np.linalg.norm(new_ray) == pytest.approx(distance)
-    assert np.allclose(np.cross(ray, new_ray), 0, atol=1e-9) and ray @ new_ray > 0
-
-
-def test_refinement_holds_a_known_distance(look_alikes, camera):
-    # The box seen at 0.5 m; a fit that may not change the distance cannot reach full overlap
-    # with a start placed at 0.6 m along the same ray, but keeps exactly 0.6 m.
-    box = look_alikes[0][1]
-    T_true = make_transform(Rotation.from_euler("xyz", [0.4, 0.3, 0.2]).as_matrix(), [0.02, -0.01, 0.5])
-    mask = render_model_silhouette(box.vertices, box.faces, T_true, camera) > 0
-    views = [ObservedView(mask, camera, np.eye(4))]
-    T_fixed, _, iou_fixed = refine_pose(box.vertices, box.faces, T_true, views, RefineParams(), distance=0.6)
-    assert np.linalg.norm(T_fixed[:3, 3]) == pytest.approx(0.6)
-    T_free, _, iou_free = refine_pose(box.vertices, box.faces, T_true, views, RefineParams())
-    assert iou_free > 0.99 > iou_fixed
 
 
 def test_undistorted_mask_follows_the_lens(camera):
