@@ -31,15 +31,6 @@ from fd_active_recog.silhouette.verify import (
 )
 
 
-@pytest.fixture(scope="module")
-def look_alikes():
-    """A cube and a box 20 % longer: at 80 views their nearest stored silhouettes often swap."""
-    objects = [build_model("cube", make_primitive("box", extents=[0.1, 0.1, 0.1]), "p"),
-               build_model("box", make_primitive("box", extents=[0.1, 0.1, 0.12]), "p")]
-    db = build_database(objects, view_sphere_for_count(80), BuildSettings(chi=0.5, clusters=5), progress=False)
-    return objects, db
-
-
 def test_verification_corrects_look_alikes_that_descriptors_confuse(look_alikes, camera):
     objects, db = look_alikes
     plain, verified = SingleViewRecognizer(db), SingleViewRecognizer(db, models=objects)
