@@ -36,6 +36,7 @@ from .silhouette.database import (
     Database,
     build_database,
     config_views,
+    is_database_file,
     load_database,
     load_or_build,
     settings_from,
@@ -79,7 +80,7 @@ def check_output_file(out: Path, inputs: list[str]) -> None:
         raise ConfigError(f"--out {out} is a folder; give a file name such as {out / 'objects.npz'}")
     if any(out.resolve() == Path(m).resolve() for m in inputs):
         raise ConfigError(f"--out {out} is one of the input meshes")
-    if out.exists() and out.suffix != ".npz" and not _is_database_file(out):
+    if out.exists() and out.suffix != ".npz" and not is_database_file(out):
         raise ConfigError(f"--out {out} exists and is not a database (.npz): refusing to overwrite it")
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -87,16 +88,6 @@ def check_output_file(out: Path, inputs: list[str]) -> None:
         raise ConfigError(f"cannot create the folder of --out {out}: {exc.strerror or exc}") from None
     if not os.access(out.parent, os.W_OK):
         raise ConfigError(f"cannot write to {out.parent}")
-
-
-def _is_database_file(path: Path) -> bool:
-    import zipfile
-
-    try:
-        with zipfile.ZipFile(path) as z:
-            return "manifest.npy" in z.namelist()
-    except (OSError, zipfile.BadZipFile):
-        return False
 
 
 def save_database(db: Database, out: Path) -> None:

@@ -177,6 +177,15 @@ def _umask() -> int:
     return mask
 
 
+def is_database_file(path: str | Path) -> bool:
+    """True for a file that holds a database (an .npz archive with a manifest), whatever its name."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            return "manifest.npy" in z.namelist()
+    except (OSError, zipfile.BadZipFile):
+        return False
+
+
 def load_database(path: str | Path) -> Database:
     """Read and validate a database file; any problem is a DatabaseError naming the file."""
     p = Path(path)
