@@ -9,11 +9,13 @@ recognizer:
     seed: 0
     world_frame: world
     image_timeout: 5.0        # s to wait for the first image with a matching camera pose
-    move_timeout: 20.0        # s to wait for the camera to stand still at a requested view
-    settle_frames: 2          # consecutive still frames that mean the arm has arrived (or stopped short)
-    settle_translation: 0.002 # m
-    settle_rotation_deg: 0.5
+    move_timeout: 20.0        # s to wait for the camera to arrive, and stand still, at a requested view
+    motion_start_timeout: 5.0 # s for the camera to start moving after next_view (else: refused, out of reach)
+    settle_time: 0.3          # s the camera must have been still before an image counts as a view ...
+    settle_speed: 0.01        # ... slower than this (m/s) ...
+    settle_angular_speed_deg: 2.5  # ... and turning slower than this (deg/s)
     pair_tolerance: 0.001     # s between an image's stamp and its camera pose's stamp
-    pair_window: 0.2          # s: an image with no pose of its stamp takes the pose of a still stretch around it
+    pair_window: 0.2          # s: an image with no pose of its stamp takes the pose interpolated between the
+                              # poses around it, when both lie this close
     refine_pose: true         # refine the final pose on the seen silhouettes (meshes from the database)
     reliable: false           # reliable sensor subscriptions (lossless from `bag play`; only reliable publishers match)

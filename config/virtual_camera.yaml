@@ -15,6 +15,9 @@ virtual_camera:
     start_direction: [0.5, 0.3, 0.8]
     elevation_min_deg: 10.0   # reachable viewpoints: requests outside go to the nearest inside
     elevation_max_deg: 85.0
+    motion_delay: 0.0         # s of standing still after a request before moving (an arm that plans first)
+    move_time: 0.0            # s a move takes; 0: the camera jumps to the request
+    pose_rate: 0.0            # Hz of camera/pose on its own tick; 0: one pose with each image, same stamp
     frame_id: camera_optical
     world_frame: world
     reliable: false           # reliable camera streams (lossless recording); best effort by default

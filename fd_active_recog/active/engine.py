@@ -57,10 +57,12 @@ class Step:
     next_view: np.ndarray | None
     stop_reason: StopReason | None
     timings_ms: dict
+    refused: list[np.ndarray] = field(default_factory=list)  # requested directions the arm did not take
 
     def to_json(self) -> dict:
         """JSON-ready mapping (the same object the ROS node publishes)."""
         return {
+            "refused_views": [d.tolist() for d in self.refused],
             "index": self.index,
             "T_world_cam": self.T_world_cam.tolist(),
             "flags": self.flags,
@@ -175,11 +177,7 @@ class Engine:
         classes = self.tracker.classes(self.sphere.directions) if self.tracker.hypotheses else []
         stop, plan = self._decide(classes, k + 1, T_world_cam)
         timer.lap("planning")
-        self._next = None
-        if stop is None and plan is not None and plan.direction is not None:
-            self.requested = plan.direction
-            self._next = camera_pose(centre, plan.direction, self.reachability.distance)
-        self.stop_reason = stop
+        self._adopt(stop, plan)
         step = Step(
             index=k,
             T_world_cam=np.asarray(T_world_cam, float),
@@ -195,6 +193,31 @@ class Engine:
         self.steps.append(step)
         self._result = None
         return step
+
+    def _adopt(self, stop: StopReason | None, plan: Plan | None) -> None:
+        """Make a decision the episode's: the stop reason, or the next view to request."""
+        self._next = None
+        if stop is None and plan is not None and plan.direction is not None:
+            self.requested = plan.direction
+            self._next = camera_pose(self.centre_estimate(), plan.direction, self.reachability.distance)
+        self.stop_reason = stop
+
+    def refuse_request(self) -> np.ndarray | None:
+        """The arm did not take the last requested view (it never started to move, or it came back to
+        a view already taken): that direction is out of its reach. Plans again from the last view,
+        which counts once; returns the new request, None when the episode ends."""
+        if self.done or self.requested is None or not self.steps:
+            return None
+        self.reachability.mark_unreachable(self.requested)
+        step = self.steps[-1]
+        step.refused.append(self.requested)
+        self.requested = None
+        classes = self.tracker.classes(self.sphere.directions) if self.tracker.hypotheses else []
+        stop, plan = self._decide(classes, len(self.steps), step.T_world_cam)
+        self._adopt(stop, plan)
+        step.plan, step.next_view, step.stop_reason = plan, self._next, stop
+        self._result = None
+        return self._next
 
     def learn_reachability(self, T_world_cam: np.ndarray) -> None:
         """The arm may stop short of a request: then the requested view is out of reach."""

@@ -29,6 +29,19 @@ class Truth:
         return own_from_centred(self.T_world_centred, self.model.centre)
 
 
+def nearest_reachable(T_world_cam: np.ndarray, centre: np.ndarray, reachability: Reachability,
+                      directions: np.ndarray | None) -> np.ndarray:
+    """The pose looking at `centre` from the reachable direction (of `directions`) nearest to the
+    request's, at the request's distance; the request's own direction when that is reachable."""
+    d = T_world_cam[:3, 3] - centre
+    dist = np.linalg.norm(d)
+    d = d / dist
+    if reachability.mask(d[None])[0] or directions is None:
+        return camera_pose(centre, d, dist)
+    ok = directions[reachability.mask(directions)]
+    return camera_pose(centre, ok[np.argmax(ok @ d)], dist)
+
+
 class VirtualCamera:
     """Renders the true object from requested camera poses; unreachable requests are moved to
     the nearest reachable direction (as an arm that stops short would), and the pose actually
@@ -46,14 +59,7 @@ class VirtualCamera:
 
     def clamp(self, T_world_cam: np.ndarray) -> np.ndarray:
         """The reachable pose nearest to the request (same distance to the true centre)."""
-        centre = self.truth.T_world_centred[:3, 3]
-        d = T_world_cam[:3, 3] - centre
-        dist = np.linalg.norm(d)
-        d /= dist
-        if self.reachability.mask(d[None])[0] or self.directions is None:
-            return camera_pose(centre, d, dist)
-        ok = self.directions[self.reachability.mask(self.directions)]
-        return camera_pose(centre, ok[np.argmax(ok @ d)], dist)
+        return nearest_reachable(T_world_cam, self.truth.T_world_centred[:3, 3], self.reachability, self.directions)
 
     def capture(self, T_world_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(image, T_world_cam actually used)."""

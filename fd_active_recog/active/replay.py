@@ -10,16 +10,20 @@ import numpy as np
 
 from ..errors import BagError
 from ..io.bags import Frame, read_frames
-from ..io.pose_pairing import STILL_ROTATION_DEG, STILL_TRANSLATION, still_runs
+from ..io.pose_pairing import same_view
 from .engine import Engine, result_document
 from .stop_reasons import StopReason
 
 
-def settled_frames(frames: list[Frame], settle_frames: int = 2, translation: float = STILL_TRANSLATION,
-                   rotation_deg: float = STILL_ROTATION_DEG) -> list[Frame]:
-    """One frame per period in which the camera stood still (the views an episode used)."""
-    runs = still_runs([f.T_world_cam for f in frames], translation, rotation_deg)
-    out = [f for f, run in zip(frames, runs, strict=True) if run == settle_frames]
+def settled_frames(frames: list[Frame]) -> list[Frame]:
+    """The views an episode would have used: the first frame of each period in which the camera
+    stood still, unless it stands at a view already taken (the live node's rule too)."""
+    out: list[Frame] = []
+    moving = True
+    for f in frames:
+        if f.still and moving and not any(same_view(f.T_world_cam, g.T_world_cam) for g in out):
+            out.append(f)
+        moving = not f.still
     if not out and frames:
         out.append(frames[0])
     return out

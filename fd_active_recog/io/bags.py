@@ -193,6 +193,7 @@ class Frame:
     image: np.ndarray
     T_world_cam: np.ndarray
     camera: CameraIntrinsics
+    still: bool = True  # the camera stood still when it was taken (see PoseHistory.still_at)
 
 
 def _match(topic: str, wanted: str) -> bool:
@@ -270,7 +271,7 @@ def read_frames(
                 bad_images += 1
                 skipped.append(f"image at stamp {stamp}: {exc}")
                 continue
-            frames.append(Frame(stamp, pixels, T, info_at))
+            frames.append(Frame(stamp, pixels, T, info_at, pose_history.still_at(stamp)))
         if not frames and skipped:
             raise BagError(f"{path}: no usable image with a camera pose and camera_info among its {len(raw_images)} "
                            f"images ({bad_images} undecodable; {len(skipped)} problems, the first: {skipped[0]})")

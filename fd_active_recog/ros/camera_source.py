@@ -125,17 +125,24 @@ class CameraSourceNode(Node):
             request, self._request = self._request, None
         return request
 
-    def publish_frame(self, rgb: np.ndarray, T_world_cam: np.ndarray, depth: np.ndarray | None = None,
+    def publish_frame(self, rgb: np.ndarray, T_world_cam: np.ndarray | None, depth: np.ndarray | None = None,
                       encoding: str = "rgb8"):
-        """camera_info, camera pose, depth and image with one stamp; returns the stamp."""
+        """camera_info, camera pose (unless None: poses go out on their own), depth and image with
+        one stamp; returns the stamp."""
         stamp = self.get_clock().now().to_msg()
         optical = str(self.param("frame_id"))
         self.info_pub.publish(intrinsics_to_camera_info(self.camera, optical, stamp))
-        self.pose_pub.publish(pose_stamped(T_world_cam, str(self.param("world_frame")), stamp))
+        if T_world_cam is not None:
+            self.publish_pose(T_world_cam, stamp)
         if depth is not None and self.depth_pub is not None:
             self.depth_pub.publish(array_to_image(depth, "32FC1", optical, stamp))
         self.image_pub.publish(array_to_image(rgb, encoding, optical, stamp))
         return stamp
+
+    def publish_pose(self, T_world_cam: np.ndarray, stamp=None) -> None:
+        """The camera pose on camera/pose, stamped now unless a stamp is given."""
+        stamp = stamp if stamp is not None else self.get_clock().now().to_msg()
+        self.pose_pub.publish(pose_stamped(T_world_cam, str(self.param("world_frame")), stamp))
 
     def destroy_node(self) -> None:
         """Stop the worker thread first."""

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -10,6 +13,7 @@ from typing import Any
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
 
 from ..config import checked_value
 from ..errors import ConfigError, FdError
@@ -61,13 +65,23 @@ def checked_parameter(spec: dict[str, Param], name: str, value: Any) -> Any:
     return v
 
 
-def spin_node(factory, args: list[str] | None = None) -> int:
-    """Create the node, spin it on a MultiThreadedExecutor, exit cleanly on Ctrl-C or shutdown.
+# After SIGINT or SIGTERM, how long the node may still spin to answer a call in progress.
+DRAIN_SECONDS = 0.8
 
-    A bad parameter or config at start is one line on stderr and exit status 2.
+
+def spin_node(factory, args: list[str] | None = None) -> int:
+    """Create the node, spin it on a MultiThreadedExecutor, exit cleanly on Ctrl-C, SIGTERM or shutdown.
+
+    The signals are the node's, not rclpy's: rclpy's handler shuts the context down at once, so
+    that a service call in progress could never be answered. Here a signal asks the node to stop
+    (a node with `request_stop` ends its waits), the executor spins on for at most DRAIN_SECONDS
+    while a call is served (`episode_running`), and then everything is destroyed. A bad parameter
+    or config at start is one line on stderr and exit status 2.
     """
-    rclpy.init(args=args if args is not None else sys.argv)
+    rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
+    stop = threading.Event()
+    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         try:
             node = factory()
@@ -76,10 +90,27 @@ def spin_node(factory, args: list[str] | None = None) -> int:
             return 2
         executor = MultiThreadedExecutor(num_threads=4)
         executor.add_node(node)
-        executor.spin()
+        # Short spins keep the main thread in Python, where the signal handler runs.
+        while rclpy.ok() and not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
+        if hasattr(node, "request_stop"):
+            node.request_stop()
+        deadline = time.monotonic() + DRAIN_SECONDS
+        while rclpy.ok() and getattr(node, "episode_running", False) and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        for _ in range(3):  # send what the last callbacks queued (the service's answer)
+            if rclpy.ok():
+                executor.spin_once(timeout_sec=0.02)
+        # No new callbacks, and time for those in the pool (sensor callbacks take microseconds) to
+        # end before the node's handles go: else they fail on a node being destroyed.
+        executor.remove_node(node)
+        time.sleep(0.05)
+        executor.shutdown(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         if node is not None:
             node.destroy_node()
         if rclpy.ok():

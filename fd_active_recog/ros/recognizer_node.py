@@ -21,15 +21,18 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from ..active.engine import Engine, result_document
 from ..active.nbv import PlannerKind
+from ..active.stop_reasons import StopReason
 from ..config import non_negative, positive
 from ..errors import FdError
 from ..io.pose_pairing import (
     PAIR_TOLERANCE_S,
     PAIR_WINDOW_S,
-    STILL_ROTATION_DEG,
-    STILL_TRANSLATION,
+    SETTLE_ANGULAR_SPEED_DEG,
+    SETTLE_SPEED,
+    SETTLE_TIME_S,
     PoseHistory,
-    still_runs,
+    Stillness,
+    same_view,
 )
 from ..objects.models import OnMissing, rebuild_models
 from ..pipeline import ActiveParams, make_engine
@@ -44,11 +47,24 @@ from .conversions import (
     stamp_ns,
 )
 from .node_main import Param, checked_parameter, declare_checked, spin_node
-from .qos import COMMAND, SENSOR
+from .qos import COMMAND, RESULT, SENSOR
 
 
 class EpisodeError(Exception):
     """An episode could not go on (no data in time, bad data); the message says why."""
+
+
+class ViewNotTakenError(EpisodeError):
+    """The camera did not take the requested view: it never started to move, or came back to a view
+    already taken."""
+
+
+# Requests in a row that the arm may refuse before the episode ends with the views it has.
+MAX_REFUSALS = 3
+
+
+class ShutdownError(EpisodeError):
+    """The node is shutting down: the episode stops where it is."""
 
 
 PARAMETERS = {
@@ -58,14 +74,22 @@ PARAMETERS = {
     "seed": Param(0, lambda v: v >= 0, "an integer >= 0"),
     "world_frame": Param("world", bool, "a frame name"),
     "image_timeout": Param(5.0, positive, "positive (seconds)", "s to wait for the first (image, pose) pair"),
-    "move_timeout": Param(20.0, positive, "positive (seconds)", "s to wait for the camera to settle at a new view"),
-    "settle_frames": Param(2, lambda v: v >= 1, "an integer >= 1", "consecutive frames with a still camera"),
-    # Strict limits (`poses_close` uses <): 0 would mean the camera is never still.
-    "settle_translation": Param(STILL_TRANSLATION, positive, "positive (metres)"),
-    "settle_rotation_deg": Param(STILL_ROTATION_DEG, positive, "positive (degrees)"),
+    "move_timeout": Param(20.0, positive, "positive (seconds)", "s to wait for the camera to arrive at a new view"),
+    # An arm that plans before it moves (MoveIt: 0.3-2 s) stands still at first: until the camera
+    # has left the last view, or stands at the request, no image counts as the new view.
+    "motion_start_timeout": Param(5.0, positive, "positive (seconds)",
+                                  "s for the camera to start moving after next_view; then the request counts "
+                                  "as refused (out of the arm's reach)"),
+    "settle_time": Param(SETTLE_TIME_S, non_negative, ">= 0 (seconds)",
+                         "s the camera must have been still before an image counts as a view"),
+    # Strict limits: 0 would mean the camera is never still.
+    "settle_speed": Param(SETTLE_SPEED, positive, "positive (m/s)", "camera speed below which it is still"),
+    "settle_angular_speed_deg": Param(SETTLE_ANGULAR_SPEED_DEG, positive, "positive (deg/s)",
+                                      "camera turn rate below which it is still"),
     "pair_tolerance": Param(PAIR_TOLERANCE_S, non_negative, ">= 0 (seconds)", "s between image and pose stamps"),
-    # An image with no pose of its stamp takes the pose of a still stretch around it, this wide.
-    "pair_window": Param(PAIR_WINDOW_S, non_negative, ">= 0 (seconds)", "s of still poses around an image's stamp"),
+    # An image with no pose of its stamp takes the pose interpolated between the poses around it.
+    "pair_window": Param(PAIR_WINDOW_S, non_negative, ">= 0 (seconds)",
+                         "s the poses around an image's stamp may lie from it"),
     "refine_pose": Param(True),
     # Reliable sensor subscriptions: nothing lost from a reliable source such as `bag play`,
     # where best effort drops large images over loopback DDS under load; then only reliable
@@ -85,8 +109,13 @@ class RecognizerNode(Node):
         service = ReentrantCallbackGroup()
         self._lock = threading.Lock()
         self._new_frame = threading.Condition(self._lock)
-        self._images: deque = deque(maxlen=30)
-        self._poses = PoseHistory(max_poses=300)
+        # Arrival is judged on the steady clock (ROS time may be simulated, and bags keep their
+        # stamps), pairing and stillness on the header stamps.
+        self._images: deque = deque(maxlen=60)  # (stamp, steady arrival ns, message)
+        self._poses = PoseHistory(max_poses=3000)
+        self._pose_arrivals: deque = deque(maxlen=3000)  # (steady arrival ns, stamp, T)
+        self._pose_count = 0  # poses received in all
+        self._stopping = threading.Event()
         self._camera_info: CameraInfo | None = None
         sensor_qos = COMMAND if bool(self._param("reliable")) else SENSOR
         self.create_subscription(Image, "camera/image_raw", self._on_image, sensor_qos, callback_group=sensors)
@@ -96,7 +125,8 @@ class RecognizerNode(Node):
         self.create_subscription(CameraInfo, "camera/camera_info", self._on_info, sensor_qos, callback_group=sensors)
         self.create_subscription(PoseStamped, "camera/pose", self._on_pose, sensor_qos, callback_group=sensors)
         self.next_view_pub = self.create_publisher(PoseStamped, "next_view", COMMAND)
-        self.object_pose_pub = self.create_publisher(PoseStamped, "~/object_pose", COMMAND)
+        # The result is latched: a late subscriber still gets the last episode's answer.
+        self.object_pose_pub = self.create_publisher(PoseStamped, "~/object_pose", RESULT)
         self.hypotheses_pub = self.create_publisher(MarkerArray, "~/hypotheses", COMMAND)
         # Reliable: matches best-effort viewers too, and large images arrive whole.
         self.debug_pub = self.create_publisher(Image, "~/debug_image", COMMAND)
@@ -117,12 +147,21 @@ class RecognizerNode(Node):
     def _param(self, name: str):
         return checked_parameter(PARAMETERS, name, self.get_parameter(name).value)
 
+    def request_stop(self) -> None:
+        """Shutdown is coming: every wait of a running episode ends now (its service call is answered)."""
+        self._stopping.set()
+        with self._lock:
+            self._new_frame.notify_all()
+
+    @property
+    def episode_running(self) -> bool:
+        """True while a `~/recognize` call is being served."""
+        return self._episode.locked()
+
     # -- sensor side ----------------------------------------------------------------------
     def _on_image(self, msg: Image) -> None:
-        # Freshness is judged by arrival time, pairing by header stamp: replayed bags keep their
-        # original stamps.
         with self._lock:
-            self._images.append((stamp_ns(msg.header.stamp), self.get_clock().now().nanoseconds, msg))
+            self._images.append((stamp_ns(msg.header.stamp), time.monotonic_ns(), msg))
             self._new_frame.notify_all()
 
     def _on_pose(self, msg: PoseStamped) -> None:
@@ -131,57 +170,94 @@ class RecognizerNode(Node):
         except ValueError as exc:
             self.get_logger().warn(f"ignoring camera pose: {exc}", throttle_duration_sec=5.0)
             return
+        world = str(self._param("world_frame"))
+        if msg.header.frame_id and msg.header.frame_id.lstrip("/") != world:
+            self.get_logger().warn(f"camera poses arrive in frame {msg.header.frame_id!r}, not world_frame "
+                                   f"{world!r}: they are taken as poses in {world!r}", once=True)
+        stamp = stamp_ns(msg.header.stamp)
         with self._lock:
-            self._poses.add(stamp_ns(msg.header.stamp), T)
+            self._poses.add(stamp, T)
+            self._pose_arrivals.append((time.monotonic_ns(), stamp, T))
+            self._pose_count += 1
             self._new_frame.notify_all()
 
     def _on_info(self, msg: CameraInfo) -> None:
         with self._lock:
             self._camera_info = msg
 
-    def _pairs_after(self, after_ns: int) -> list[tuple[int, Image, np.ndarray, int]]:
-        """(stamp, image, T_world_cam, arrival) of images that arrived after `after_ns` and whose
-        camera pose is known (same stamp, or a still stretch around it; see PoseHistory)."""
+    def _configure_pairing(self) -> None:
+        """Parameters may change between views: each wait pairs with the current ones."""
         h = self._poses
-        out = []
-        for stamp, arrived, img in self._images:
-            if arrived <= after_ns:
-                continue
-            T = h.pose_at(stamp)
-            if T is not None:
-                out.append((stamp, img, T, arrived))
-        return out
+        h.tolerance_ns = int(self._param("pair_tolerance") * 1e9)
+        h.window_ns = int(self._param("pair_window") * 1e9)
+        h.stillness = Stillness(float(self._param("settle_time")), float(self._param("settle_speed")),
+                                float(self._param("settle_angular_speed_deg")))
 
-    def _wait_for_view(self, after_ns: int, timeout: float, settle: bool) -> tuple[int, Image, np.ndarray, int]:
-        """The first (image, pose) pair after `after_ns`; with `settle`, the first one taken once the
-        camera has stood still for `settle_frames` frames (the arm has arrived, or stopped short)."""
-        need = int(self._param("settle_frames")) if settle else 1
-        max_t = float(self._param("settle_translation"))
-        max_r = float(self._param("settle_rotation_deg"))
-        deadline = time.monotonic() + timeout
+    def _wait_for_view(self, after_ns: int, timeout: float, left: np.ndarray | None = None,
+                       requested: np.ndarray | None = None,
+                       taken: list[np.ndarray] = ()) -> tuple[int, Image, np.ndarray, int]:
+        """(stamp, image, T_world_cam, steady arrival) of the first image that arrived after `after_ns`
+        (steady clock) while the camera stood still (`settle_time` at low speed).
+
+        With `left` (the pose of the last view) the camera must first have started to move: left
+        that pose, or reached `requested`; images from before that are not the new view. A camera
+        that has not moved within `motion_start_timeout` raises ViewNotTakenError, as does one that
+        comes to rest at a view in `taken`: the same view never counts twice.
+        """
+        start = time.monotonic()
+        deadline = start + timeout
+        motion_deadline = start + float(self._param("motion_start_timeout"))
+        moved_at: int | None = None if left is not None else after_ns  # steady ns since which it may count
+        rejected: set[int] = set()  # arrival times of images taken while the camera moved
+        scanned = 0  # poses looked at for the start of motion (the log only grows at its end)
         with self._lock:
-            # Parameters may change between views: each wait pairs with the current ones.
+            self._configure_pairing()
             h = self._poses
-            h.tolerance_ns = int(self._param("pair_tolerance") * 1e9)
-            h.window_ns = int(self._param("pair_window") * 1e9)
-            h.still_translation, h.still_rotation_deg = max_t, max_r
             while True:
-                pairs = self._pairs_after(after_ns)
-                # camera_info can arrive just after the first image of the same stamp.
-                run = still_runs([T for _, _, T, _ in pairs], max_t, max_r)[-1] if pairs else 0
-                if run >= need and self._camera_info is not None:
-                    return pairs[-1]
-                remaining = deadline - time.monotonic()
-                if remaining <= 0:
-                    if pairs and self._camera_info is None:
+                if self._stopping.is_set():
+                    raise ShutdownError("the node is shutting down")
+                if moved_at is None:
+                    fresh = self._pose_count - scanned
+                    scanned = self._pose_count
+                    for arrived, _stamp, T in list(self._pose_arrivals)[-fresh:] if fresh else ():
+                        if arrived > after_ns and (
+                                not same_view(T, left) or (requested is not None and same_view(T, requested))):
+                            moved_at = arrived
+                            break
+                found = None
+                if moved_at is not None and self._camera_info is not None:
+                    newest = h.stamps[-1] if h.stamps else None
+                    for stamp, arrived, img in self._images:
+                        if arrived <= max(after_ns, moved_at) or arrived in rejected:
+                            continue
+                        T = h.pose_at(stamp)
+                        if T is None:
+                            continue
+                        if h.still_at(stamp):
+                            found = (stamp, img, T, arrived)
+                            break
+                        if newest is not None and newest >= stamp:  # later poses cannot change this verdict
+                            rejected.add(arrived)
+                if found is not None:
+                    if any(same_view(found[2], T) for T in taken):
+                        raise ViewNotTakenError("the camera came to rest at a view already taken")
+                    return found
+                now = time.monotonic()
+                if moved_at is None and now >= motion_deadline:
+                    raise ViewNotTakenError(f"the camera did not start moving within {motion_deadline - start:.1f} s "
+                                        "of next_view")
+                if now >= deadline:
+                    newer = [x for x in self._images if x[1] > after_ns]
+                    if newer and self._camera_info is None:
                         raise EpisodeError(f"no camera_info received on camera/camera_info within {timeout:.1f} s")
-                    what = "camera standing still" if settle else "image with a matching camera pose"
+                    if newer:
+                        raise EpisodeError(
+                            f"no image from a still camera on camera/image_raw + camera/pose within {timeout:.1f} s "
+                            f"({len(newer)} images since, {len(self._poses)} poses buffered)")
                     raise EpisodeError(
-                        f"no {what} on camera/image_raw + camera/pose within {timeout:.1f} s"
-                        + (f" ({len(pairs)} image+pose pairs since, the last {run} still)" if pairs else
-                           f" (images buffered: {len(self._images)}, poses: {len(self._poses)})")
-                    )
-                self._new_frame.wait(min(remaining, 0.1))
+                        f"no image with a matching camera pose on camera/image_raw + camera/pose within "
+                        f"{timeout:.1f} s (images buffered: {len(self._images)}, poses: {len(self._poses)})")
+                self._new_frame.wait(min(deadline, motion_deadline if moved_at is None else deadline) - now)
 
     # -- episode ----------------------------------------------------------------------------
     def _get_engine(self) -> Engine:
@@ -230,10 +306,10 @@ class RecognizerNode(Node):
         engine = self._get_engine()
         engine.reset()
         world = str(self._param("world_frame"))
-        after = self.get_clock().now().nanoseconds
-        stamp, img_msg, T, arrived = self._wait_for_view(after, float(self._param("image_timeout")),
-                                                         settle=False)
+        stamp, img_msg, T, arrived = self._wait_for_view(time.monotonic_ns(), float(self._param("image_timeout")))
         views = []
+        warned = False
+        stop_reason = None  # the engine's, unless the arm ends the episode
         while True:
             with self._lock:
                 info = self._camera_info
@@ -251,19 +327,39 @@ class RecognizerNode(Node):
             if nxt is None:
                 self._publish_step(step, image, img_msg, stamp)
                 break
+            if not warned and self.next_view_pub.get_subscription_count() == 0:
+                warned = True
+                self.get_logger().warn("next_view has no subscriber: is the arm driver running (and its topic "
+                                       "remapped to this one)?")
             # The arm waits on this request: send it before the step record and the pictures.
-            requested_at = self.get_clock().now()
-            self.next_view_pub.publish(pose_stamped(nxt, world, requested_at.to_msg()))
-            view["next_view_latency_ms"] = (requested_at.nanoseconds - arrived) / 1e6  # image in -> request out
+            self.next_view_pub.publish(pose_stamped(nxt, world, self.get_clock().now().to_msg()))
+            requested_at = time.monotonic_ns()
+            view["next_view_latency_ms"] = (requested_at - arrived) / 1e6  # image in -> request out
             self._publish_step(step, image, img_msg, stamp)
             self.get_logger().info(f"step {step.index}: {len(step.classes)} classes left, next view requested")
-            stamp, img_msg, T, arrived = self._wait_for_view(
-                requested_at.nanoseconds, float(self._param("move_timeout")), settle=True
-            )
+            taken = [np.asarray(v["camera_pose"]["matrix"]) for v in views]
+            for refusals in range(1, MAX_REFUSALS + 1):
+                try:
+                    stamp, img_msg, T, arrived = self._wait_for_view(
+                        requested_at, float(self._param("move_timeout")), T, nxt, taken)
+                    break
+                except ViewNotTakenError as exc:
+                    # The same view never counts twice: that direction is out of the arm's reach.
+                    nxt = engine.refuse_request() if refusals < MAX_REFUSALS else None
+                    self.get_logger().warn(f"next view not taken ({exc}): "
+                                           + ("requesting another" if nxt is not None else "the episode ends"))
+                    if nxt is None:
+                        stop_reason = engine.stop_reason or StopReason.NO_REACHABLE_VIEW
+                        break
+                    self.next_view_pub.publish(pose_stamped(nxt, world, self.get_clock().now().to_msg()))
+                    requested_at = time.monotonic_ns()
+            if nxt is None:
+                break
         result = engine.result()
-        doc = result_document(result, views, time.perf_counter() - t0)
+        doc = result_document(result, views, time.perf_counter() - t0, stop_reason)
         if result.T_world_obj is not None:
-            self.object_pose_pub.publish(pose_stamped(result.T_world_obj, world, self.get_clock().now().to_msg()))
+            # Stamped with the last view's image: the answer describes the scene at that instant.
+            self.object_pose_pub.publish(pose_stamped(result.T_world_obj, world, img_msg.header.stamp))
         self.get_logger().info(f"episode done: {doc['object']} ({doc['stop_reason']}, {len(views)} views)")
         return doc
 

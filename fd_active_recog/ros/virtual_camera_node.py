@@ -4,19 +4,26 @@ It stands for a camera on an arm without the arm: requests outside the reachable
 nearest reachable viewpoint (as an arm that stops short), and every frame carries the pose it
 was really taken from. Publishes `camera/image_raw`, `camera/camera_info`, `camera/pose` with
 one stamp per frame, at a fixed rate.
+
+It can also behave as a real arm driver does, to test the recognizer's handshake: stay still for
+`motion_delay` seconds after a request (an arm that plans first), then move smoothly for
+`move_time` seconds, and publish its pose at `pose_rate` Hz stamped on its own tick rather than
+with each image.
 """
 
 from __future__ import annotations
 
+import threading
 import time
 
 import numpy as np
 
-from ..active.episodes import Truth, VirtualCamera
+from ..active.episodes import Truth, VirtualCamera, nearest_reachable
 from ..active.nbv import Reachability, camera_pose
 from ..config import nonzero_vector, positive
 from ..geometry.frames import make_transform, random_rotation
 from ..geometry.viewsphere import view_sphere_for_count
+from ..io.pose_pairing import interpolate_pose
 from .camera_source import CameraSourceNode
 from .node_main import Param, spin_node
 
@@ -30,6 +37,12 @@ class VirtualCameraNode(CameraSourceNode):
         "start_direction": Param([0.5, 0.3, 0.8], nonzero_vector, "three numbers, not all zero"),
         "elevation_min_deg": Param(10.0, lambda v: -90 <= v <= 90, "between -90 and 90 degrees"),
         "elevation_max_deg": Param(85.0, lambda v: -90 <= v <= 90, "between -90 and 90 degrees"),
+        "motion_delay": Param(0.0, lambda v: 0 <= v <= 60, "between 0 and 60 seconds",
+                              "s of standing still after a request before moving"),
+        "move_time": Param(0.0, lambda v: 0 <= v <= 60, "between 0 and 60 seconds",
+                           "s a move takes (0: the camera jumps to the request)"),
+        "pose_rate": Param(0.0, lambda v: 0 <= v <= 1000, "between 0 and 1000 Hz",
+                           "camera/pose on its own tick at this rate; 0: one pose with each image, same stamp"),
     }
 
     def __init__(self, **kwargs) -> None:
@@ -41,25 +54,65 @@ class VirtualCameraNode(CameraSourceNode):
             distance=float(self.param("distance")),
         )
         start = np.asarray(self.param("start_direction"), float)
-        self.pose = camera_pose(np.zeros(3), start / np.linalg.norm(start), self.reach.distance)
+        self.directions = view_sphere_for_count(1280).directions
+        T_start = camera_pose(np.zeros(3), start / np.linalg.norm(start), self.reach.distance)
+        self.motion = Motion(self.clamp(T_start), float(self.param("motion_delay")), float(self.param("move_time")))
+        rate = float(self.param("pose_rate"))
+        self._pose_timer = self.create_timer(1.0 / rate, self._publish_pose) if rate > 0 else None
         self.get_logger().info(f"virtual camera around {self.model.name!r}")
         self.start()
 
+    def clamp(self, T_world_cam: np.ndarray) -> np.ndarray:
+        """Where the camera goes for a request: the nearest reachable pose (an arm that stops short)."""
+        return nearest_reachable(T_world_cam, self.truth.T_world_centred[:3, 3], self.reach, self.directions)
+
+    def _publish_pose(self) -> None:
+        self.publish_pose(self.motion.pose(time.monotonic()))
+
     def run(self) -> None:
-        """Render from the latest requested pose at the node's rate."""
+        """Render from the camera's current pose at the node's rate, taking each new request."""
         # OpenGL contexts belong to one thread: all rendering happens here.
-        vcam = VirtualCamera(self.truth, self.camera, self.reach, self.rng, float(self.param("noise")),
-                             view_sphere_for_count(1280).directions)
+        vcam = VirtualCamera(self.truth, self.camera, self.reach, self.rng, float(self.param("noise")), self.directions)
         period = 1.0 / float(self.param("rate"))
         encoding = str(self.param("encoding"))
         while self.running:
             t0 = time.monotonic()
             request = self.take_request()
             if request is not None:
-                self.pose = request
-            image, T_taken = vcam.capture(self.pose)
-            self.publish_frame(image, T_taken, encoding=encoding)
+                self.motion.go(self.clamp(request), t0)
+            image, T_taken = vcam.capture(self.motion.pose(t0))
+            self.publish_frame(image, None if self._pose_timer is not None else T_taken, encoding=encoding)
             self.wait(period - (time.monotonic() - t0))
+
+
+class Motion:
+    """A camera that waits `delay` seconds after a request, then moves to it in `duration` seconds
+    (smoothstep in time: it starts and stops at rest). Thread-safe."""
+
+    def __init__(self, T_start: np.ndarray, delay: float, duration: float) -> None:
+        self._lock = threading.Lock()
+        self._from = self._to = T_start
+        self._t0 = 0.0
+        self.delay, self.duration = delay, duration
+
+    def go(self, T_goal: np.ndarray, now: float) -> None:
+        """A new request at time `now` (a newer request supersedes: the move starts where it is)."""
+        with self._lock:
+            here = self._at(now)
+            self._from, self._to, self._t0 = here, T_goal, now + self.delay
+
+    def pose(self, now: float) -> np.ndarray:
+        """The camera pose at time `now` (monotonic seconds)."""
+        with self._lock:
+            return self._at(now)
+
+    def _at(self, now: float) -> np.ndarray:
+        if now <= self._t0:
+            return self._from
+        if self.duration <= 0 or now >= self._t0 + self.duration:
+            return self._to
+        x = (now - self._t0) / self.duration
+        return interpolate_pose(self._from, self._to, x * x * (3.0 - 2.0 * x))
 
 
 def main(args: list[str] | None = None) -> int:

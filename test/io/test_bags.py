@@ -55,9 +55,10 @@ def info_msg(ns, cam):
                      p=np.hstack([cam.K, np.zeros((3, 1))]).ravel(), binning_x=0, binning_y=0, roi=roi)
 
 
-def synthetic_bag(path, storage="mcap", compressed=False, segment_seconds=60.0, frames=6, model=None,
+def synthetic_bag(path, storage="mcap", compressed=False, segment_seconds=60.0, frames=12, model=None,
                   bad_frames=(), pose_offset_ns=0):
-    """A bag of rendered frames of a known object from two still camera positions."""
+    """A bag of rendered frames at 10 Hz of a known object from two camera positions, each held for
+    half the frames (0.6 s by default: longer than the settle time)."""
     from fd_active_recog.active.episodes import Truth, VirtualCamera
     from fd_active_recog.active.nbv import Reachability
 
@@ -102,9 +103,11 @@ def test_offline_recognition_of_a_bag(tmp_path, bunny_db, storage, compressed):
     synthetic_bag(tmp_path / "b", storage, compressed, segment_seconds=0.0, model=bunny)
     info = bag_info(tmp_path / "b")
     assert info["storage"] == storage and len(info["files"]) >= 2  # one file per segment
-    assert sum(t["count"] for t in info["topics"].values()) == 18
+    assert sum(t["count"] for t in info["topics"].values()) == 36
     frames, used = read_frames(tmp_path / "b")
-    assert len(frames) == 6 and used == []
+    assert len(frames) == 12 and used == []
+    # 0.3 s after the start of each still stretch: the first frames taken from a still camera.
+    assert [f.still for f in frames] == [False] * 3 + [True] * 3 + [False] * 3 + [True] * 3
     doc = recognize_bag(tmp_path / "b", make_engine(db, models=models))
     assert doc["object"] == "bunny"
     T = np.array(doc["object_pose"]["matrix"])
@@ -129,7 +132,7 @@ def test_zstd_compressed_bags_as_ros2_bag_record_writes_them(tmp_path, bunny_db,
             w.write(conns[c.id], t, data)
     w.close()
     frames, _ = read_frames(tmp_path / "z")
-    assert len(frames) == 6
+    assert len(frames) == 12
     assert recognize_bag(tmp_path / "z", make_engine(db, models=models))["object"] == "bunny"
 
 
@@ -137,9 +140,10 @@ def test_poses_on_their_own_clock_pair_with_images_taken_standing_still(tmp_path
     db, models = bunny_db
     synthetic_bag(tmp_path / "o", model=next(m for m in models if m.name == "bunny"), pose_offset_ns=40_000_000)
     frames, _ = read_frames(tmp_path / "o")
-    # Poses 40 ms before each image, 100 ms apart: images 2 (the camera moves after it) and 5 (no
-    # later pose) cannot be placed; the other four sit in still stretches.
-    assert len(frames) == 4
+    # Poses 40 ms before each image, 100 ms apart: every image is placed between the two poses
+    # around it, the last one after the newest pose because the camera stands still there.
+    assert len(frames) == 12
+    np.testing.assert_allclose(frames[0].T_world_cam, frames[1].T_world_cam, atol=1e-12)
     assert recognize_bag(tmp_path / "o", make_engine(db, models=models))["object"] == "bunny"
 
 
@@ -149,9 +153,9 @@ def test_one_undecodable_frame_is_skipped_not_fatal(tmp_path, bunny_db):
     synthetic_bag(tmp_path / "one", model=bunny, bad_frames=(1,))
     skipped = []
     frames, _ = read_frames(tmp_path / "one", skipped=skipped)
-    assert len(frames) == 5 and len(skipped) == 1 and "yuv422" in skipped[0]
-    synthetic_bag(tmp_path / "all", model=bunny, bad_frames=range(6))
-    with pytest.raises(BagError, match=r"among its 6 images \(6 undecodable"):
+    assert len(frames) == 11 and len(skipped) == 1 and "yuv422" in skipped[0]
+    synthetic_bag(tmp_path / "all", model=bunny, bad_frames=range(12))
+    with pytest.raises(BagError, match=r"among its 12 images \(12 undecodable"):
         read_frames(tmp_path / "all")
 
 

@@ -58,7 +58,7 @@ def test_parameters_are_typed_and_checked(ros, world):
     client = ros.node.create_client(SetParameters, "/recognizer/set_parameters")
     assert client.wait_for_service(timeout_sec=10)
     value = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=0)
-    future = client.call_async(SetParameters.Request(parameters=[Parameter(name="settle_frames", value=value)]))
+    future = client.call_async(SetParameters.Request(parameters=[Parameter(name="settle_speed", value=value)]))
     import rclpy
 
     executor = rclpy.executors.SingleThreadedExecutor(context=ros.context)
@@ -68,9 +68,9 @@ def test_parameters_are_typed_and_checked(ros, world):
         executor.spin_once(timeout_sec=0.1)
     executor.remove_node(ros.node)
     result = future.result().results[0]
-    assert not result.successful and "settle_frames" in result.reason
+    assert not result.successful and "settle_speed" in result.reason
 
-    for bad in ("settle_frames:=0", "planner:=best", "move_timeout:=-1", "seed:=abc"):
+    for bad in ("settle_speed:=0", "planner:=best", "move_timeout:=-1", "seed:=abc"):
         proc = recognizer(ros, world, "-p", bad)
         assert proc.wait(timeout=30) == 2, bad
         lines = [ln for ln in ros.logs().splitlines() if "error:" in ln]
