@@ -52,7 +52,7 @@ def main() -> None:
         rec.wait(timeout=60)
         n_sent = int(sent.stdout.strip().splitlines()[-1])
         info = bag_info(bag)
-        got = info["topics"]["camera/image_raw"]["count"]
+        got = info["topics"]["/camera/image_raw"]["count"]
         size = sum(f.stat().st_size for f in bag.iterdir())
         print(json.dumps({"record": {"rate_hz": args.rate, "seconds": args.seconds, "sent": n_sent, "recorded": got,
                                      "dropped": n_sent - got, "storage": args.storage,

@@ -1,7 +1,8 @@
 # ROS parameters of the recognizer node:
 #   fd-recognizer --ros-args --params-file config/recognizer_node.yaml
 # (ros2 run fd_active_recog recognizer --ros-args --params-file ... in a ROS install)
-recognizer:
+# `/**` matches the node whatever its name or namespace (-r __node:=..., -r __ns:=...).
+/**:
   ros__parameters:
     database: ""              # database file from fd-active-recog build-db (required)
     params_file: ""           # active-recognition parameters (config/active.yaml); empty: defaults
@@ -17,5 +18,9 @@ recognizer:
     pair_tolerance: 0.001     # s between an image's stamp and its camera pose's stamp
     pair_window: 0.2          # s: an image with no pose of its stamp takes the pose interpolated between the
                               # poses around it, when both lie this close
-    refine_pose: true         # refine the final pose on the seen silhouettes (meshes from the database)
+    refine_pose: true
+    camera_pose_source: topic # topic (camera/pose) or tf (world_frame <- the image's frame_id; needs tf2_ros)
+    object_frame: recognized_object  # TF frame of the recognised object, where tf2_ros is installed; "": none
+    image_transport: raw      # raw (camera/image_raw) or compressed (camera/image_raw/compressed): one stream
+    rectified: false          # an image_rect stream: take camera_info's P as K, no distortion         # refine the final pose on the seen silhouettes (meshes from the database)
     reliable: false           # reliable sensor subscriptions (lossless from `bag play`; only reliable publishers match)

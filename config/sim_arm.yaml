@@ -1,7 +1,8 @@
 # ROS parameters of the simulated RX90-like arm with its flange camera:
 #   fd-sim-arm --ros-args --params-file config/sim_arm.yaml
 # (ros2 run fd_active_recog sim_arm --ros-args --params-file ... in a ROS install)
-sim_arm:
+# `/**` matches the node whatever its name or namespace (-r __node:=..., -r __ns:=...).
+/**:
   ros__parameters:
     config: ""                 # objects YAML; empty: the bundled config/objects.yaml
     object: ""                 # empty: a random object of the config

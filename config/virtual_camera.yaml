@@ -1,6 +1,7 @@
 # ROS parameters of the virtual camera node (a rendered camera around one known object):
 #   fd-virtual-camera --ros-args --params-file config/virtual_camera.yaml
-virtual_camera:
+# `/**` matches the node whatever its name or namespace (-r __node:=..., -r __ns:=...).
+/**:
   ros__parameters:
     config: ""                # objects YAML; empty: the bundled config/objects.yaml
     object: ""                # empty: a random object of the config

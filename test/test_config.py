@@ -36,10 +36,16 @@ def node_defaults(name: str) -> dict:
     return {key: p.default for key, p in spec.items()}
 
 
+# The node each shipped ROS parameter file is for (the files say `/**:`, any node name).
+NODE_OF_FILE = {"recognizer_node.yaml": "recognizer", "sim_arm.yaml": "sim_arm",
+                "virtual_camera.yaml": "virtual_camera"}
+
+
 def ros_parameter_file(path: Path) -> tuple[str, dict]:
     doc = yaml.safe_load(path.read_text())
-    ((node, block),) = doc.items()
-    return node, block["ros__parameters"]
+    ((key, block),) = doc.items()
+    assert key == "/**", f"{path.name}: parameters for any node name, as ROS users expect"
+    return NODE_OF_FILE[path.name], block["ros__parameters"]
 
 
 def test_every_shipped_parameter_file_equals_the_defaults():

@@ -22,6 +22,26 @@ ENCODINGS = {
     "mono16": (1, np.uint16),
     "16UC1": (1, np.uint16),
     "32FC1": (1, np.float32),
+    # Raw Bayer mosaics and packed 4:2:2 YUV, as cameras without on-board conversion send them.
+    "bayer_rggb8": (1, np.uint8),
+    "bayer_bggr8": (1, np.uint8),
+    "bayer_gbrg8": (1, np.uint8),
+    "bayer_grbg8": (1, np.uint8),
+    "yuv422": (2, np.uint8),  # UYVY
+    "uyvy": (2, np.uint8),
+    "yuv422_yuy2": (2, np.uint8),  # YUYV
+    "yuyv": (2, np.uint8),
+}
+# OpenCV names a Bayer pattern by its second row's first two pixels; ROS by its first row's.
+COLOUR_CONVERSIONS = {
+    "bayer_rggb8": cv2.COLOR_BayerBG2RGB,
+    "bayer_bggr8": cv2.COLOR_BayerRG2RGB,
+    "bayer_gbrg8": cv2.COLOR_BayerGR2RGB,
+    "bayer_grbg8": cv2.COLOR_BayerGB2RGB,
+    "yuv422": cv2.COLOR_YUV2RGB_UYVY,
+    "uyvy": cv2.COLOR_YUV2RGB_UYVY,
+    "yuv422_yuy2": cv2.COLOR_YUV2RGB_YUY2,
+    "yuyv": cv2.COLOR_YUV2RGB_YUY2,
 }
 
 
@@ -51,6 +71,10 @@ def image_to_array(msg) -> np.ndarray:
         out = out[:, :, [2, 1, 0]]
     elif msg.encoding == "rgba8":
         out = out[:, :, :3]
+    elif msg.encoding in COLOUR_CONVERSIONS:
+        if msg.encoding in ("yuv422", "uyvy", "yuv422_yuy2", "yuyv") and msg.width % 2:
+            raise ImageError(f"{msg.encoding} needs an even width, got {msg.width}")
+        out = cv2.cvtColor(np.ascontiguousarray(out), COLOUR_CONVERSIONS[msg.encoding])
     return out
 
 
@@ -81,11 +105,17 @@ def pose_to_matrix(pose) -> np.ndarray:
     return T
 
 
-def camera_info_to_intrinsics(msg) -> CameraIntrinsics:
-    """Intrinsics of a CameraInfo message (binning and region of interest applied)."""
+def camera_info_to_intrinsics(msg, rectified: bool = False) -> CameraIntrinsics:
+    """Intrinsics of a CameraInfo message (binning and region of interest applied).
+
+    `rectified`: the images are an `image_rect` stream, already undistorted with P: then P's left
+    3x3 is the camera matrix and there is no distortion (D would otherwise be applied twice).
+    """
     roi = msg.roi
+    P = list(msg.p)
+    k = P[0:3] + P[4:7] + P[8:11] if rectified else list(msg.k)
     return intrinsics_from_dict({
-        "width": msg.width, "height": msg.height, "k": list(msg.k), "d": list(msg.d),
+        "width": msg.width, "height": msg.height, "k": k, "d": [] if rectified else list(msg.d),
         "distortion_model": msg.distortion_model, "binning_x": msg.binning_x, "binning_y": msg.binning_y,
         "roi": {"x_offset": roi.x_offset, "y_offset": roi.y_offset, "width": roi.width, "height": roi.height},
     })

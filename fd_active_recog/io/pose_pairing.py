@@ -71,8 +71,11 @@ class PoseHistory:
     camera still then?"."""
 
     def __init__(self, tolerance_ns: int = round(PAIR_TOLERANCE_S * 1e9), window_ns: int = round(PAIR_WINDOW_S * 1e9),
-                 stillness: Stillness = Stillness(), max_poses: int | None = None) -> None:
+                 stillness: Stillness = Stillness(), max_poses: int | None = None,
+                 max_age_ns: int | None = None) -> None:
+        """`max_poses` and `max_age_ns` (behind the newest stamp) bound the memory of a live stream."""
         self.max_poses = max_poses
+        self.max_age_ns = max_age_ns
         self.tolerance_ns = tolerance_ns
         self.window_ns = window_ns
         self.stillness = stillness
@@ -87,8 +90,13 @@ class PoseHistory:
             return
         self.stamps.insert(i, stamp_ns)
         self.poses.insert(i, T)
-        if self.max_poses is not None and len(self.stamps) > self.max_poses:
-            del self.stamps[0], self.poses[0]
+        drop = 0
+        if self.max_poses is not None:
+            drop = max(drop, len(self.stamps) - self.max_poses)
+        if self.max_age_ns is not None:
+            drop = max(drop, bisect_left(self.stamps, self.stamps[-1] - self.max_age_ns))
+        if drop:
+            del self.stamps[:drop], self.poses[:drop]
 
     def __len__(self) -> int:
         return len(self.stamps)

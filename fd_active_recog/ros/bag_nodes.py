@@ -57,12 +57,14 @@ class BagRecorderNode(Node):
         self.counts = dict.fromkeys(topics, 0)
         for topic, msgtype in topics.items():
             cls = message_class(msgtype)
-            self.writer.add_topic(topic.lstrip("/"), msgtype)
+            # Written as the absolute name the topic resolves to (namespace and remaps applied), as
+            # rosbag2 does: `ros2 bag play --topics /camera/image_raw` matches names exactly.
+            self.writer.add_topic(self.resolve_topic_name(topic), msgtype)
             self.create_subscription(cls, topic, self._callback(topic), qos_for(topic, reliable), raw=True)
         self.get_logger().info(f"recording {len(topics)} topics to {out}")
 
     def _callback(self, topic: str):
-        name = topic.lstrip("/")
+        name = self.resolve_topic_name(topic)
 
         def write(data: bytes) -> None:
             with self._lock:
@@ -107,7 +109,8 @@ def play(path: str, rate: float = 1.0, start_offset: float = 0.0, loop: bool = F
     """Publish a bag's messages with their original timing (scaled by `rate`)."""
     if not rate > 0:
         raise BagError(f"--rate must be positive, got {rate}")
-    remap = remap or {}
+    # Bags name their topics absolute (rosbag2) or, older ones of this package, relative: match both.
+    remap = {old.lstrip("/"): new for old, new in (remap or {}).items()}
     reader = open_bag(Path(path))
     conns = [c for c in reader.connections if not topics or c.topic.lstrip("/") in {t.lstrip("/") for t in topics}]
     if not conns:
@@ -117,7 +120,7 @@ def play(path: str, rate: float = 1.0, start_offset: float = 0.0, loop: bool = F
     node = rclpy.create_node("bag_player")
     pubs = {}
     for c in conns:
-        name = remap.get(c.topic, remap.get(c.topic.lstrip("/"), c.topic))
+        name = remap.get(c.topic.lstrip("/"), c.topic)
         # Reliable publishers match reliable and best-effort subscribers alike, and deliver whole
         # large images where best effort on both sides loses fragments.
         pubs[c.id] = node.create_publisher(message_class(c.msgtype), name, qos_for(c.topic, reliable=True))

@@ -37,17 +37,18 @@ class CameraSourceNode(Node):
     def parameter_spec(cls) -> dict[str, Param]:
         """Every parameter of the node, common and the subclass's own, with its default and rule."""
         return {
-            "config": Param("", description="objects YAML; empty: the bundled config/objects.yaml"),
-            "object": Param("", description="object to show; empty: a random object of the config"),
-            "seed": Param(0, lambda v: v >= 0, "an integer >= 0"),
-            "rate": Param(cls.RATE, lambda v: 0 < v <= 100, "in (0, 100] Hz"),
-            "width": Param(640, lambda v: 16 <= v <= 8192, "between 16 and 8192 pixels"),
-            "height": Param(480, lambda v: 16 <= v <= 8192, "between 16 and 8192 pixels"),
-            "hfov_deg": Param(60.0, lambda v: 1 <= v <= 170, "between 1 and 170 degrees"),
-            "noise": Param(cls.NOISE, non_negative, ">= 0 (grey levels)"),
+            "config": Param("", read_only=True, description="objects YAML; empty: the bundled config/objects.yaml"),
+            "object": Param("", read_only=True, description="object to show; empty: a random object of the config"),
+            "seed": Param(0, lambda v: v >= 0, "an integer >= 0", read_only=True),
+            "rate": Param(cls.RATE, lambda v: 0 < v <= 100, "in (0, 100] Hz", read_only=True),
+            "width": Param(640, lambda v: 16 <= v <= 8192, "between 16 and 8192 pixels", read_only=True),
+            "height": Param(480, lambda v: 16 <= v <= 8192, "between 16 and 8192 pixels", read_only=True),
+            "hfov_deg": Param(60.0, lambda v: 1 <= v <= 170, "between 1 and 170 degrees", read_only=True),
+            "noise": Param(cls.NOISE, non_negative, ">= 0 (grey levels)", read_only=True),
             "frame_id": Param("camera_optical", bool, "a frame name"),
             "world_frame": Param("world", bool, "a frame name"),
-            "reliable": Param(False, description="reliable camera streams (e.g. for lossless recording)"),
+            "reliable": Param(False, description="reliable camera streams (e.g. for lossless recording)",
+                              read_only=True),
             **cls.EXTRA_PARAMETERS,
         }
 
@@ -116,6 +117,10 @@ class CameraSourceNode(Node):
         except ValueError as exc:
             self.get_logger().error(f"ignoring next_view: {exc}")
             return
+        world = str(self.param("world_frame"))
+        if msg.header.frame_id and msg.header.frame_id.lstrip("/") != world:
+            self.get_logger().warn(f"next_view arrives in frame {msg.header.frame_id!r}, not world_frame {world!r}: "
+                                   f"it is taken as a pose in {world!r}", once=True)
         with self._lock:
             self._request = T
 

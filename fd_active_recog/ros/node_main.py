@@ -27,6 +27,7 @@ class Param:
     valid: Callable[[Any], bool] | None = None
     rule: str = ""
     description: str = ""
+    read_only: bool = False  # read once at start: a change at run time would be ignored, so it is refused
 
 
 def declare_checked(node, spec: dict[str, Param]) -> None:
@@ -36,7 +37,9 @@ def declare_checked(node, spec: dict[str, Param]) -> None:
     instead of ending the process; the type and range are checked here instead, by one rule.
     """
     for name, p in spec.items():
-        node.declare_parameter(name, p.default, ParameterDescriptor(description=p.description, dynamic_typing=True))
+        # `ros2 param describe` shows the description, the rule and whether it may change.
+        node.declare_parameter(name, p.default, ParameterDescriptor(
+            description=p.description, additional_constraints=p.rule, read_only=p.read_only, dynamic_typing=True))
 
     def on_set(params) -> SetParametersResult:
         for prm in params:

@@ -23,7 +23,7 @@ from ..active.engine import Engine, result_document
 from ..active.nbv import PlannerKind
 from ..active.stop_reasons import StopReason
 from ..config import non_negative, positive
-from ..errors import FdError
+from ..errors import ConfigError, FdError
 from ..io.pose_pairing import (
     PAIR_TOLERANCE_S,
     PAIR_WINDOW_S,
@@ -37,6 +37,7 @@ from ..io.pose_pairing import (
 from ..objects.models import OnMissing, rebuild_models
 from ..pipeline import ActiveParams, make_engine
 from ..silhouette.database import load_database
+from . import tf_support
 from .conversions import (
     array_to_image,
     camera_info_to_intrinsics,
@@ -61,6 +62,8 @@ class ViewNotTakenError(EpisodeError):
 
 # Requests in a row that the arm may refuse before the episode ends with the views it has.
 MAX_REFUSALS = 3
+# Seconds of camera poses kept: far more than pairing (pair_window) and stillness (settle_time) need.
+POSE_MEMORY_NS = 10 * 10**9
 
 
 class ShutdownError(EpisodeError):
@@ -91,10 +94,22 @@ PARAMETERS = {
     "pair_window": Param(PAIR_WINDOW_S, non_negative, ">= 0 (seconds)",
                          "s the poses around an image's stamp may lie from it"),
     "refine_pose": Param(True),
+    # One image stream: subscribing to both would make drivers with image_transport plugins
+    # compress every frame.
+    "camera_pose_source": Param("topic", lambda v: v in ("topic", "tf"), "topic or tf",
+                                "camera/pose (PoseStamped), or TF: world_frame <- the image's frame_id at its stamp "
+                                "(needs tf2_ros)", read_only=True),
+    "object_frame": Param("recognized_object", description="TF frame the recognised object is broadcast as, where "
+                                                           "tf2_ros is installed; empty: none"),
+    "image_transport": Param("raw", lambda v: v in ("raw", "compressed"), "raw or compressed",
+                             "camera/image_raw, or its /compressed stream", read_only=True),
+    "rectified": Param(False, description="the images are rectified (image_rect): use camera_info's P, "
+                                          "no distortion"),
     # Reliable sensor subscriptions: nothing lost from a reliable source such as `bag play`,
     # where best effort drops large images over loopback DDS under load; then only reliable
     # publishers match.
-    "reliable": Param(False),
+    "reliable": Param(False, description="reliable sensor subscriptions (lossless from a reliable source; "
+                                         "then only reliable publishers match)", read_only=True),
 }
 
 
@@ -112,18 +127,31 @@ class RecognizerNode(Node):
         # Arrival is judged on the steady clock (ROS time may be simulated, and bags keep their
         # stamps), pairing and stillness on the header stamps.
         self._images: deque = deque(maxlen=60)  # (stamp, steady arrival ns, message)
-        self._poses = PoseHistory(max_poses=3000)
-        self._pose_arrivals: deque = deque(maxlen=3000)  # (steady arrival ns, stamp, T)
+        # The last POSE_MEMORY_S of poses, whatever the rate: bounded memory that fills in seconds.
+        self._poses = PoseHistory(max_poses=20000, max_age_ns=POSE_MEMORY_NS)
+        self._pose_arrivals: deque = deque(maxlen=20000)  # (steady arrival ns, stamp, T)
         self._pose_count = 0  # poses received in all
         self._stopping = threading.Event()
         self._camera_info: CameraInfo | None = None
         sensor_qos = COMMAND if bool(self._param("reliable")) else SENSOR
-        self.create_subscription(Image, "camera/image_raw", self._on_image, sensor_qos, callback_group=sensors)
-        # image_transport's convention: the compressed stream lives under the (remapped) image topic.
-        self.create_subscription(CompressedImage, self.resolve_topic_name("camera/image_raw") + "/compressed",
-                                 self._on_image, sensor_qos, callback_group=sensors)
+        if self._param("image_transport") == "compressed":
+            # image_transport's convention: the compressed stream lives under the (remapped) image topic.
+            self.create_subscription(CompressedImage, self.resolve_topic_name("camera/image_raw") + "/compressed",
+                                     self._on_image, sensor_qos, callback_group=sensors)
+        else:
+            self.create_subscription(Image, "camera/image_raw", self._on_image, sensor_qos, callback_group=sensors)
         self.create_subscription(CameraInfo, "camera/camera_info", self._on_info, sensor_qos, callback_group=sensors)
-        self.create_subscription(PoseStamped, "camera/pose", self._on_pose, sensor_qos, callback_group=sensors)
+        # Camera poses from the topic (the default, and what bags hold) or from TF.
+        self._tf_poses = None
+        self._tf_pending: deque = deque(maxlen=60)  # (stamp msg, frame_id) of images TF could not place yet
+        if self._param("camera_pose_source") == "tf":
+            if not tf_support.available():
+                raise ConfigError("camera_pose_source 'tf' needs tf2_ros, which this installation lacks (a ROS "
+                                  "install has it); the camera/pose topic works without it")
+            self._tf_poses = tf_support.TfPoses(self)
+        else:
+            self.create_subscription(PoseStamped, "camera/pose", self._on_pose, sensor_qos, callback_group=sensors)
+        self._tf_broadcaster = tf_support.TfBroadcaster(self) if tf_support.available() else None
         self.next_view_pub = self.create_publisher(PoseStamped, "next_view", COMMAND)
         # The result is latched: a late subscriber still gets the last episode's answer.
         self.object_pose_pub = self.create_publisher(PoseStamped, "~/object_pose", RESULT)
@@ -162,7 +190,30 @@ class RecognizerNode(Node):
     def _on_image(self, msg: Image) -> None:
         with self._lock:
             self._images.append((stamp_ns(msg.header.stamp), time.monotonic_ns(), msg))
+            if self._tf_poses is not None:
+                self._tf_pending.append((msg.header.stamp, msg.header.frame_id))
+                self._poses_from_tf()
             self._new_frame.notify_all()
+
+    def _poses_from_tf(self) -> None:
+        """Camera poses from TF for the images that have none yet (called with the lock held)."""
+        world = str(self._param("world_frame"))
+        left = deque(maxlen=self._tf_pending.maxlen)
+        for stamp, frame_id in self._tf_pending:
+            T = self._tf_poses.lookup(world, frame_id, stamp)
+            if T is None:
+                left.append((stamp, frame_id))
+            else:
+                self._add_pose(stamp_ns(stamp), T)
+        self._tf_pending = left
+
+    def _add_pose(self, stamp: int, T: np.ndarray) -> None:
+        now = time.monotonic_ns()
+        self._poses.add(stamp, T)
+        self._pose_arrivals.append((now, stamp, T))
+        while self._pose_arrivals[0][0] < now - POSE_MEMORY_NS:
+            self._pose_arrivals.popleft()
+        self._pose_count += 1
 
     def _on_pose(self, msg: PoseStamped) -> None:
         try:
@@ -174,11 +225,8 @@ class RecognizerNode(Node):
         if msg.header.frame_id and msg.header.frame_id.lstrip("/") != world:
             self.get_logger().warn(f"camera poses arrive in frame {msg.header.frame_id!r}, not world_frame "
                                    f"{world!r}: they are taken as poses in {world!r}", once=True)
-        stamp = stamp_ns(msg.header.stamp)
         with self._lock:
-            self._poses.add(stamp, T)
-            self._pose_arrivals.append((time.monotonic_ns(), stamp, T))
-            self._pose_count += 1
+            self._add_pose(stamp_ns(msg.header.stamp), T)
             self._new_frame.notify_all()
 
     def _on_info(self, msg: CameraInfo) -> None:
@@ -216,10 +264,13 @@ class RecognizerNode(Node):
             while True:
                 if self._stopping.is_set():
                     raise ShutdownError("the node is shutting down")
+                if self._tf_poses is not None and self._tf_pending:
+                    self._poses_from_tf()  # TF may have caught up with images that arrived first
                 if moved_at is None:
                     fresh = self._pose_count - scanned
                     scanned = self._pose_count
-                    for arrived, _stamp, T in list(self._pose_arrivals)[-fresh:] if fresh else ():
+                    log = self._pose_arrivals
+                    for arrived, _stamp, T in (log[i] for i in range(max(len(log) - fresh, 0), len(log))):
                         if arrived > after_ns and (
                                 not same_view(T, left) or (requested is not None and same_view(T, requested))):
                             moved_at = arrived
@@ -267,7 +318,8 @@ class RecognizerNode(Node):
         params_file = str(self._param("params_file")) or None
         planner = str(self._param("planner"))
         p = Path(path)
-        key = (path, p.stat().st_mtime if p.exists() else None, params_file, planner)
+        key = (path, p.stat().st_mtime if p.exists() else None, params_file, planner, int(self._param("seed")),
+               bool(self._param("refine_pose")))
         if self._engine is None or key != self._engine_key:
             db = load_database(path)
             params = ActiveParams.from_file(params_file)
@@ -315,7 +367,7 @@ class RecognizerNode(Node):
                 info = self._camera_info
             if info is None:
                 raise EpisodeError("no camera_info received on camera/camera_info")
-            camera = camera_info_to_intrinsics(info)
+            camera = camera_info_to_intrinsics(info, bool(self._param("rectified")))
             image = compressed_to_array(img_msg) if isinstance(img_msg, CompressedImage) else image_to_array(img_msg)
             mismatch = camera.size_mismatch(image.shape)
             if mismatch:
@@ -360,6 +412,9 @@ class RecognizerNode(Node):
         if result.T_world_obj is not None:
             # Stamped with the last view's image: the answer describes the scene at that instant.
             self.object_pose_pub.publish(pose_stamped(result.T_world_obj, world, img_msg.header.stamp))
+            frame = str(self._param("object_frame"))
+            if self._tf_broadcaster is not None and frame:
+                self._tf_broadcaster.send(result.T_world_obj, world, frame, img_msg.header.stamp)
         self.get_logger().info(f"episode done: {doc['object']} ({doc['stop_reason']}, {len(views)} views)")
         return doc
 
@@ -367,7 +422,10 @@ class RecognizerNode(Node):
         # The image stamp lets offline replay of a bag pick exactly the views this episode used.
         self.steps_pub.publish(String(data=json.dumps({**step.to_json(), "stamp_ns": stamp})))
         engine = self._engine
-        markers = MarkerArray()
+        # Each step's markers replace the last step's: fewer hypotheses leave no stale labels.
+        clear = Marker(action=Marker.DELETEALL)
+        clear.header.frame_id = str(self._param("world_frame"))
+        markers = MarkerArray(markers=[clear])
         for i, h in enumerate(engine.tracker.hypotheses[:10]):
             m = Marker()
             m.header.frame_id = str(self._param("world_frame"))

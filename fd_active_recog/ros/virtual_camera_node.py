@@ -32,17 +32,19 @@ class VirtualCameraNode(CameraSourceNode):
     """Renders the object from the current camera pose and moves on request."""
 
     EXTRA_PARAMETERS = {
-        "encoding": Param("rgb8", lambda v: v in ("rgb8", "bgr8"), "rgb8 or bgr8 (the rendered colour image)"),
-        "distance": Param(0.45, lambda v: positive(v) and v < 100, "a positive distance in metres"),
-        "start_direction": Param([0.5, 0.3, 0.8], nonzero_vector, "three numbers, not all zero"),
-        "elevation_min_deg": Param(10.0, lambda v: -90 <= v <= 90, "between -90 and 90 degrees"),
-        "elevation_max_deg": Param(85.0, lambda v: -90 <= v <= 90, "between -90 and 90 degrees"),
+        "encoding": Param("rgb8", lambda v: v in ("rgb8", "bgr8"), "rgb8 or bgr8 (the rendered colour image)",
+                          read_only=True),
+        "distance": Param(0.45, lambda v: positive(v) and v < 100, "a positive distance in metres", read_only=True),
+        "start_direction": Param([0.5, 0.3, 0.8], nonzero_vector, "three numbers, not all zero", read_only=True),
+        "elevation_min_deg": Param(10.0, lambda v: -90 <= v <= 90, "between -90 and 90 degrees", read_only=True),
+        "elevation_max_deg": Param(85.0, lambda v: -90 <= v <= 90, "between -90 and 90 degrees", read_only=True),
         "motion_delay": Param(0.0, lambda v: 0 <= v <= 60, "between 0 and 60 seconds",
-                              "s of standing still after a request before moving"),
+                              "s of standing still after a request before moving", read_only=True),
         "move_time": Param(0.0, lambda v: 0 <= v <= 60, "between 0 and 60 seconds",
-                           "s a move takes (0: the camera jumps to the request)"),
+                           "s a move takes (0: the camera jumps to the request)", read_only=True),
         "pose_rate": Param(0.0, lambda v: 0 <= v <= 1000, "between 0 and 1000 Hz",
-                           "camera/pose on its own tick at this rate; 0: one pose with each image, same stamp"),
+                           "camera/pose on its own tick at this rate; 0: one pose with each image, same stamp",
+                           read_only=True),
     }
 
     def __init__(self, **kwargs) -> None:

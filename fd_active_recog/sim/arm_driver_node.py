@@ -54,10 +54,10 @@ class SimArmNode(CameraSourceNode):
     RATE = 5.0  # TinyRenderer at 640x480 takes about 0.1 s a frame
     NOISE = 2.0
     EXTRA_PARAMETERS = {
-        "base_xy": Param([-0.5, 0.0], finite_vector(2), "two numbers (metres)"),
+        "base_xy": Param([-0.5, 0.0], finite_vector(2), "two numbers (metres)", read_only=True),
         "joint_speed": Param(1.5, positive, "positive (rad/s of the fastest joint)"),
         "look_distance": Param(0.45, positive, "positive (metres; where a request looks along its z axis)"),
-        "start_direction": Param([0.0, 0.5, 0.85], nonzero_vector, "three numbers, not all zero"),
+        "start_direction": Param([0.0, 0.5, 0.85], nonzero_vector, "three numbers, not all zero", read_only=True),
     }
 
     def __init__(self, **kwargs) -> None:

@@ -82,7 +82,7 @@ def synthetic_bag(path, storage="mcap", compressed=False, segment_seconds=60.0, 
                                                data=np.frombuffer(jpg.tobytes(), np.uint8)))
         else:
             w.write(image_topic, ns, serialise("sensor_msgs/msg/Image", header=header(ns), height=480, width=640,
-                                               encoding="yuv422" if k in bad_frames else "rgb8", is_bigendian=0,
+                                               encoding="64FC1" if k in bad_frames else "rgb8", is_bigendian=0,
                                                step=640 * 3,
                                                data=np.frombuffer(image.tobytes(), np.uint8)))
     w.close()
@@ -153,7 +153,7 @@ def test_one_undecodable_frame_is_skipped_not_fatal(tmp_path, bunny_db):
     synthetic_bag(tmp_path / "one", model=bunny, bad_frames=(1,))
     skipped = []
     frames, _ = read_frames(tmp_path / "one", skipped=skipped)
-    assert len(frames) == 11 and len(skipped) == 1 and "yuv422" in skipped[0]
+    assert len(frames) == 11 and len(skipped) == 1 and "64FC1" in skipped[0]
     synthetic_bag(tmp_path / "all", model=bunny, bad_frames=range(12))
     with pytest.raises(BagError, match=r"among its 12 images \(12 undecodable"):
         read_frames(tmp_path / "all")
@@ -226,7 +226,7 @@ def test_a_killed_recorder_leaves_a_readable_bag(ros, world):
     os.killpg(rec.pid, signal.SIGKILL)
     rec.wait()
     info = bag_info(ros.tmp / "k")
-    assert info["topics"]["camera/image_raw"]["count"] > 5, ros.logs()
+    assert info["topics"]["/camera/image_raw"]["count"] > 5, ros.logs()
     frames, _ = read_frames(ros.tmp / "k")
     assert len(frames) > 5
 
@@ -242,8 +242,8 @@ def test_record_an_episode_then_recognise_offline_and_replay_live(ros, world):
     os.killpg(rec.pid, signal.SIGINT)  # a clean stop
     rec.wait(timeout=10)
     info = bag_info(ros.tmp / "ep")
-    assert info["topics"]["recognizer/steps"]["count"] == len(live["views"])
-    assert info["topics"]["next_view"]["count"] == len(live["views"]) - 1
+    assert info["topics"]["/recognizer/steps"]["count"] == len(live["views"])
+    assert info["topics"]["/next_view"]["count"] == len(live["views"]) - 1
     # (a) offline, no DDS: the same views give the same object and (nearly) the same pose
     capsys_out = subprocess.run([str(BIN / "fd-active-recog"), "bag", "recognize", str(ros.tmp / "ep"), "--db",
                                  str(world / "db.npz")], env=ros.env, capture_output=True, text=True, check=True)
@@ -311,4 +311,4 @@ def test_sigterm_closes_the_bag_cleanly(ros, world):
     assert rec.wait(timeout=10) == 0
     summary = json.loads((ros.tmp / "recorder.log").read_text().strip().splitlines()[-1])
     info = bag_info(ros.tmp / "term")
-    assert info["topics"]["camera/image_raw"]["count"] == summary["messages"]["camera/image_raw"] > 0
+    assert info["topics"]["/camera/image_raw"]["count"] == summary["messages"]["camera/image_raw"] > 0

@@ -118,3 +118,10 @@ def test_node_parameter_rules_never_raise():
         with pytest.raises(ConfigError, match=name):
             checked_parameter(spec, name, value)
     assert checked_parameter(spec, "timeout", 3) == 3.0
+
+
+def test_memory_is_bounded_by_age_too():
+    h = PoseHistory(max_age_ns=100 * MS)
+    for k in range(50):
+        h.add(k * 10 * MS, pose(0.0))
+    assert h.stamps[0] == 390 * MS and h.stamps[-1] == 490 * MS

@@ -89,3 +89,13 @@ def test_use_sim_time_with_a_clock_publisher(ros, world):
     assert doc["object"] == "cube", (doc, ros.logs())
     assert len(doc["views"]) >= 2
     assert_distinct(views_of(doc))
+
+
+def test_camera_poses_from_tf_need_tf2_ros(ros, world):
+    from fd_active_recog.ros import tf_support
+
+    if tf_support.available():  # a ROS install: the TF path is exercised by its own tests there
+        pytest.skip("tf2_ros is installed here")
+    proc = recognizer(ros, world, "-p", "camera_pose_source:=tf")
+    assert proc.wait(timeout=30) == 2
+    assert "needs tf2_ros" in ros.logs() and "Traceback" not in ros.logs()

@@ -37,9 +37,13 @@ def test_mono_and_padded_rows():
 
 def test_bad_images():
     msg = array_to_image(np.zeros((10, 10, 3), np.uint8), "rgb8")
-    msg.encoding = "yuv422"
+    msg.encoding = "nv12"
     with pytest.raises(ImageError, match="unsupported image encoding"):
         image_to_array(msg)
+    odd = array_to_image(np.zeros((10, 9, 2), np.uint8), "8UC1")
+    odd.encoding, odd.step = "yuv422", 18
+    with pytest.raises(ImageError, match="even width"):
+        image_to_array(odd)
     msg = array_to_image(np.zeros((10, 10, 3), np.uint8), "rgb8")
     msg.width = msg.height = 0
     with pytest.raises(ImageError, match="empty"):
@@ -70,3 +74,44 @@ def test_poses_that_would_hang_inverse_kinematics_are_refused():
 def test_camera_info_round_trip():
     cam = CameraIntrinsics(640, 480, 500.0, 501.0, 320.5, 240.5, "plumb_bob", (0.1, 0.0, 0.0, 0.0, 0.0))
     assert camera_info_to_intrinsics(intrinsics_to_camera_info(cam)) == cam
+
+
+COLOUR = (200, 100, 50)  # a flat colour: every demosaicing and 4:2:2 decoding keeps it
+
+
+@pytest.mark.parametrize("pattern", ["rggb", "bggr", "gbrg", "grbg"])
+def test_bayer_mosaics_are_demosaiced_in_ros_pattern_order(pattern):
+    channel = {"r": 0, "g": 1, "b": 2}
+    mosaic = np.zeros((16, 16), np.uint8)
+    for k, (dy, dx) in enumerate([(0, 0), (0, 1), (1, 0), (1, 1)]):  # the pattern's first row, then its second
+        mosaic[dy::2, dx::2] = COLOUR[channel[pattern[k]]]
+    msg = array_to_image(mosaic, "mono8")
+    msg.encoding = f"bayer_{pattern}8"
+    rgb = image_to_array(msg)
+    assert rgb.shape == (16, 16, 3)
+    np.testing.assert_allclose(rgb[4:-4, 4:-4].reshape(-1, 3).mean(axis=0), COLOUR, atol=2)
+
+
+@pytest.mark.parametrize("encoding,order", [("yuv422", "uyvy"), ("uyvy", "uyvy"), ("yuv422_yuy2", "yuyv"),
+                                            ("yuyv", "yuyv")])
+def test_packed_yuv_is_decoded(encoding, order):
+    r, g, b = COLOUR  # BT.601 studio swing, as cameras send 4:2:2
+    y = round(16 + 0.257 * r + 0.504 * g + 0.098 * b)
+    u = round(128 - 0.148 * r - 0.291 * g + 0.439 * b)
+    v = round(128 + 0.439 * r - 0.368 * g - 0.071 * b)
+    pair = [u, y, v, y] if order == "uyvy" else [y, u, y, v]
+    packed = np.tile(np.array(pair, np.uint8), (8, 4)).reshape(8, 16)
+    msg = array_to_image(packed, "mono8")
+    msg.encoding, msg.width = encoding, 8
+    rgb = image_to_array(msg)
+    assert rgb.shape == (8, 8, 3)
+    np.testing.assert_allclose(rgb.reshape(-1, 3).mean(axis=0), COLOUR, atol=3)
+
+
+def test_a_rectified_stream_takes_p_and_no_distortion():
+    raw = CameraIntrinsics(640, 480, 500.0, 505.0, 320.0, 240.0, "plumb_bob", (-0.2, 0.05, 0.0, 0.0, 0.0))
+    msg = intrinsics_to_camera_info(raw, "cam")
+    msg.p = [480.0, 0.0, 318.0, 0.0, 0.0, 482.0, 241.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+    assert camera_info_to_intrinsics(msg) == raw
+    rect = camera_info_to_intrinsics(msg, rectified=True)
+    assert (rect.fx, rect.fy, rect.cx, rect.cy) == (480.0, 482.0, 318.0, 241.0) and not rect.has_distortion

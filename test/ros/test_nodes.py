@@ -2,6 +2,7 @@
 
 import array
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -69,6 +70,15 @@ def test_parameters_are_typed_and_checked(ros, world):
     executor.remove_node(ros.node)
     result = future.result().results[0]
     assert not result.successful and "settle_speed" in result.reason
+    # A parameter read once at start is read-only: a change would be ignored, so it is refused.
+    value = ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=True)
+    future = client.call_async(SetParameters.Request(parameters=[Parameter(name="reliable", value=value)]))
+    executor.add_node(ros.node)
+    deadline = time.monotonic() + 20
+    while not future.done() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.1)
+    executor.remove_node(ros.node)
+    assert not future.result().results[0].successful
 
     for bad in ("settle_speed:=0", "planner:=best", "move_timeout:=-1", "seed:=abc"):
         proc = recognizer(ros, world, "-p", bad)
@@ -129,10 +139,10 @@ def publish_frames(ros, encoding: str, pixels: np.ndarray, seconds: float = 4.0,
 
 
 def test_wrong_encoding_is_a_clear_failure(ros, world):
-    publish_frames(ros, "yuv422", np.zeros((480, 640, 2), np.uint8))
+    publish_frames(ros, "nv12", np.zeros((480, 640, 2), np.uint8))
     recognizer(ros, world)
     ok, doc = ros.trigger()
-    assert not ok and "unsupported image encoding 'yuv422'" in doc["error"]
+    assert not ok and "unsupported image encoding 'nv12'" in doc["error"]
 
 
 def test_image_without_an_object(ros, world):
@@ -143,8 +153,10 @@ def test_image_without_an_object(ros, world):
 
 
 def test_remapped_topics_and_parameter_file(ros, world, tmp_path):
+    # The shipped file with the database filled in: its `/**` key matches the node by any name.
+    shipped = (Path(__file__).resolve().parents[2] / "config" / "recognizer_node.yaml").read_text()
     params = tmp_path / "rec.yaml"
-    params.write_text(f"recognizer:\n  ros__parameters:\n    database: {world / 'db.npz'}\n    planner: nbv\n")
+    params.write_text(shipped.replace('database: ""', f"database: {world / 'db.npz'}"))
     remaps = ["-r", "camera/image_raw:=/cam0/image", "-r", "camera/pose:=/cam0/pose",
               "-r", "camera/camera_info:=/cam0/info", "-r", "next_view:=/arm/goal"]
     camera(ros, world, "cone", *remaps, wait_topic="/cam0/pose")
@@ -196,6 +208,21 @@ def test_outputs_are_published(ros, world):
     assert got["steps"] and got["markers"] and got["pose"] and got["debug"], {k: len(v) for k, v in got.items()}
     assert got["pose"][-1].header.frame_id == "world"
     assert got["debug"][-1].encoding == "rgb8" and got["debug"][-1].width == 640
+    # Markers replace the last step's; the result is stamped with the last view's image.
+    assert got["markers"][-1].markers[0].action == got["markers"][-1].markers[0].DELETEALL
+    stamp = got["pose"][-1].header.stamp
+    assert stamp.sec * 10**9 + stamp.nanosec == doc["views"][-1]["stamp_ns"]
+    # Latched: a subscriber that joins after the episode still gets its answer.
+    from fd_active_recog.ros.qos import RESULT
+
+    late = []
+    ros.node.create_subscription(PoseStamped, "/recognizer/object_pose", late.append, RESULT)
+    executor.add_node(ros.node)
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and not late:
+        executor.spin_once(timeout_sec=0.1)
+    executor.remove_node(ros.node)
+    assert late and late[0].header.stamp == stamp
 
 
 def sim_arm(ros, world, obj, *extra, wait=True):
