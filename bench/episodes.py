@@ -17,10 +17,9 @@ import argparse
 import json
 from dataclasses import replace
 
-import numpy as np
 from common import CAMERA, ROOT, table
 
-from fd_active_recog.active.episodes import VirtualCamera, random_truth, run_episode, summarise_episodes
+from fd_active_recog.active.episodes import VirtualCamera, planned_episodes, run_episode, summarise_episodes
 from fd_active_recog.objects.models import rebuild_models
 from fd_active_recog.paths import cache_dir
 from fd_active_recog.pipeline import ActiveParams, make_engine
@@ -36,12 +35,8 @@ def run_set(config_name: str, trials: int, seed: int, min_views: int) -> list[di
     for planner in ("nbv", "random", "fixed"):
         engine = make_engine(db, params, planner=planner, seed=seed, models=models)
         starts = engine.sphere.directions[engine.reachability.mask(engine.sphere.directions)]
-        rng = np.random.default_rng(seed)  # the same episodes for every planner
         outcomes = []
-        for _ in range(trials):
-            truth = random_truth(models[int(rng.integers(len(models)))], rng)
-            start = starts[int(rng.integers(len(starts)))]
-            episode_rng = np.random.default_rng(rng.integers(1 << 31))
+        for truth, start, episode_rng in planned_episodes(models, starts, seed, trials):  # the same for every planner
             vcam = VirtualCamera(truth, CAMERA, params.reachability, episode_rng, 3.0, engine.sphere.directions)
             outcomes.append(run_episode(engine, vcam, start, episode_rng))
         s = summarise_episodes(outcomes, planner)

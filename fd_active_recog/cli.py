@@ -213,7 +213,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Offline active-recognition episodes around rendered ground-truth objects."""
-    from .active.episodes import VirtualCamera, random_truth, run_episode, summarise_episodes
+    from .active.episodes import VirtualCamera, planned_episodes, run_episode, summarise_episodes
 
     if args.trials < 1:
         raise ConfigError(f"--trials must be >= 1, got {args.trials}")
@@ -234,15 +234,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         models = [m for m in models if m.name in args.objects]
     camera = intrinsics_for_fov(640, 480, 60.0)
     engine = make_engine(db, params, planner=args.planner, seed=args.seed, models=all_models)
-    rng = np.random.default_rng(args.seed)
     starts = engine.sphere.directions[engine.reachability.mask(engine.sphere.directions)]
     if len(starts) == 0:
         raise ConfigError("no reachable viewpoint: check the reachability limits")
     outcomes = []
-    for _ in range(args.trials):
-        truth = random_truth(models[int(rng.integers(len(models)))], rng)
+    for truth, start, rng in planned_episodes(models, starts, args.seed, args.trials):
         vcam = VirtualCamera(truth, camera, params.reachability, rng, args.noise, engine.sphere.directions)
-        outcome = run_episode(engine, vcam, starts[int(rng.integers(len(starts)))], rng)
+        outcome = run_episode(engine, vcam, start, rng)
         outcomes.append(outcome)
         if args.json:
             print(json.dumps(outcome.to_json()), flush=True)

@@ -178,6 +178,24 @@ def test_simulate_prints_a_final_summary_line(workspace, capsys):
     assert all(1 <= line["views"] <= 3 for line in lines[:-1])
 
 
+def test_simulate_gives_every_planner_the_same_episodes_and_repeats_itself(workspace, capsys):
+    def episodes(planner: str, trials: int) -> list[dict]:
+        assert main(["simulate", "--db", str(workspace / "db.npz"), "--planner", planner, "--trials", str(trials),
+                     "--seed", "7", "--json"]) == 0
+        lines = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
+        return lines[:-1]
+
+    nbv, rnd, fixed = episodes("nbv", 4), episodes("random", 4), episodes("fixed", 4)
+    assert [e["truth"] for e in nbv] == [e["truth"] for e in rnd] == [e["truth"] for e in fixed]
+    first = [e["first_view"] for e in nbv]
+    assert first == [e["first_view"] for e in rnd] == [e["first_view"] for e in fixed]
+    again = episodes("nbv", 4)
+    drop = ("planning_ms", "step_ms", "episode_s")
+    assert [{k: v for k, v in e.items() if k not in drop} for e in again] == \
+        [{k: v for k, v in e.items() if k not in drop} for e in nbv]
+    assert [e["truth"] for e in episodes("random", 2)] == [e["truth"] for e in rnd[:2]]  # episode i: seed and i only
+
+
 def test_simulate_bad_configurations(workspace, tmp_path, capsys):
     (tmp_path / "nowhere.yaml").write_text("active: {reachability: {elevation_min_deg: 89.99, elevation_max_deg: 90}}")
     (tmp_path / "zero.yaml").write_text("active: {max_views: 0}")

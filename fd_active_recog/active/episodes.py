@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,6 +75,21 @@ def random_truth(model: ObjectModel, rng: np.random.Generator) -> Truth:
     return Truth(model, make_transform(random_rotation(rng), np.zeros(3)))
 
 
+def planned_episodes(models: list[ObjectModel], starts: np.ndarray, seed: int,
+                     count: int) -> Iterator[tuple[Truth, np.ndarray, np.random.Generator]]:
+    """(truth, start direction, the episode's own random stream) of each of `count` episodes.
+
+    Episode i is a function of the seed and i alone: its object, orientation and start view come
+    from one stream, and whatever it draws later (sensor noise, held-out views) from a stream of
+    its own. So every planner gets the same episodes, however many random numbers each uses.
+    """
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        truth = random_truth(models[int(rng.integers(len(models)))], rng)
+        start = starts[int(rng.integers(len(starts)))]
+        yield truth, start, np.random.default_rng(rng.integers(1 << 31))
+
+
 def held_out_iou(truth: Truth, T_world_obj: np.ndarray, camera: CameraIntrinsics, rng: np.random.Generator,
                  views: int = 3, distance: float = 0.45) -> float:
     """Mean silhouette IoU of the estimated pose against the truth from random held-out viewpoints."""
@@ -111,6 +127,7 @@ class EpisodeOutcome:
             "success": self.success,
             "views": self.result.views,
             "stop_reason": self.result.stop_reason,
+            "first_view": None if not steps else np.round(steps[0].T_world_cam, 6).tolist(),  # T_world_cam
             "planning_ms": [s.timings_ms.get("planning", 0.0) for s in steps],
             "step_ms": [s.timings_ms["total"] for s in steps],
             "episode_s": round(self.seconds, 3),
