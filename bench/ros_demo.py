@@ -31,7 +31,10 @@ def main() -> None:
     ap.add_argument("--placements", type=int, default=50)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--planner", default="nbv")
+    ap.add_argument("--motion-delay", type=float, default=0.0, help="s the arm stands still after each request")
+    ap.add_argument("--pose-rate", type=float, default=0.0, help="Hz of the arm's own pose stream (0: with images)")
     args = ap.parse_args()
+    arm = {"motion_delay": args.motion_delay, "pose_rate": args.pose_rate}
     config = default_config_path()
     db_path = cache_dir() / f"{config.stem}_320.npz"
     load_or_build(config, db_path, progress=False)
@@ -42,7 +45,7 @@ def main() -> None:
         for k in range(args.placements):
             obj = names[int(rng.integers(len(names)))]
             seed = int(rng.integers(1 << 16))
-            v = run_demo(db_path, config, obj, seed, args.planner, Path(tmp) / f"{k}.png")
+            v = run_demo(db_path, config, obj, seed, args.planner, Path(tmp) / f"{k}.png", arm)
             results.append(v)
             print(json.dumps(v), flush=True)
     lat = [x for v in results for x in v["next_view_latency_ms"]]
@@ -52,6 +55,7 @@ def main() -> None:
         "object_rate": float(np.mean([v["correct"] for v in results])),
         "success_rate": float(np.mean([bool(v["success"]) and v["correct"] for v in results])),
         "mean_views": float(np.mean([v["views"] for v in results])),
+        "placements_with_a_repeated_view": int(sum(v["repeated_views"] > 0 for v in results)),
         "mean_episode_s": float(np.mean([v["episode_ms"] or 0 for v in results]) / 1e3),
         "next_view_latency_ms_median": float(np.median(lat)) if lat else None,
         "next_view_latency_ms_p95": float(np.percentile(lat, 95)) if lat else None,

@@ -16,6 +16,8 @@
     joint_speed: 1.5           # rad/s of the fastest joint
     look_distance: 0.45        # a request looks at the point this far along its optical axis
     start_direction: [0.0, 0.5, 0.85]
+    motion_delay: 0.0          # s of standing still after a request before moving (an arm that plans first)
+    pose_rate: 0.0             # Hz of camera/pose on the arm's own tick; 0: one pose with each image, same stamp
     frame_id: camera_optical
     world_frame: world
     reliable: false            # reliable camera streams (lossless recording); best effort by default

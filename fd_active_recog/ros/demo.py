@@ -16,6 +16,7 @@ import numpy as np
 
 from ..geometry.frames import rotation_angle_deg
 from ..io.messages import image_to_array
+from ..io.pose_pairing import same_view
 from .node_main import child_ros_env
 
 
@@ -37,8 +38,11 @@ def episode_picture(images: list[np.ndarray], steps: list[dict], truth: str, ans
     return np.vstack([banner, strip])
 
 
-def run_demo(db_path: Path, config: Path, obj: str, seed: int, planner: str, picture: Path) -> dict:
-    """Start both nodes, run one episode, print and return the verdict, write the picture."""
+def run_demo(db_path: Path, config: Path, obj: str, seed: int, planner: str, picture: Path,
+             arm_parameters: dict | None = None) -> dict:
+    """Start both nodes, run one episode, print and return the verdict, write the picture.
+
+    `arm_parameters` are more ROS parameters of the simulated arm (e.g. motion_delay, pose_rate)."""
     import rclpy
     from sensor_msgs.msg import Image
     from std_msgs.msg import String
@@ -51,7 +55,9 @@ def run_demo(db_path: Path, config: Path, obj: str, seed: int, planner: str, pic
     exe = Path(sys.executable).parent
     procs = [
         subprocess.Popen([str(exe / "fd-sim-arm"), "--ros-args", "-p", f"config:={config}", "-p", f"object:={obj}",
-                          "-p", f"seed:={seed}"], env=env, start_new_session=True),
+                          "-p", f"seed:={seed}",
+                          *[a for k, v in (arm_parameters or {}).items() for a in ("-p", f"{k}:={v}")]],
+                         env=env, start_new_session=True),
         subprocess.Popen([str(exe / "fd-recognizer"), "--ros-args", "-p", f"database:={db_path}",
                           "-p", f"planner:={planner}", "-p", f"seed:={seed}"], env=env, start_new_session=True),
     ]
@@ -102,6 +108,8 @@ def run_demo(db_path: Path, config: Path, obj: str, seed: int, planner: str, pic
         T_est, T_gt = np.array(answer["object_pose"]["matrix"]), np.array(gt["T_world_obj"])
         verdict["position_error_m"] = float(np.linalg.norm(T_est[:3, 3] - T_gt[:3, 3]))
         verdict["rotation_error_deg"] = rotation_angle_deg(T_est[:3, :3], T_gt[:3, :3])
+    taken = [np.asarray(v["camera_pose"]["matrix"]) for v in answer.get("views", [])]
+    verdict["repeated_views"] = sum(same_view(a, b) for i, a in enumerate(taken) for b in taken[i + 1:])
     verdict["segmentation_iou"] = gt.get("segmentation_iou")
     verdict["next_view_latency_ms"] = [v["next_view_latency_ms"] for v in answer.get("views", [])
                                        if "next_view_latency_ms" in v]

@@ -58,6 +58,12 @@ class SimArmNode(CameraSourceNode):
         "joint_speed": Param(1.5, positive, "positive (rad/s of the fastest joint)"),
         "look_distance": Param(0.45, positive, "positive (metres; where a request looks along its z axis)"),
         "start_direction": Param([0.0, 0.5, 0.85], nonzero_vector, "three numbers, not all zero", read_only=True),
+        "motion_delay": Param(0.0, lambda v: 0 <= v <= 60, "between 0 and 60 seconds",
+                              "s the arm stands still after a request before it moves (as one that plans first)",
+                              read_only=True),
+        "pose_rate": Param(0.0, lambda v: 0 <= v <= 1000, "between 0 and 1000 Hz",
+                           "camera/pose on the arm's own tick at this rate; 0: one pose with each image, same stamp",
+                           read_only=True),
     }
 
     def __init__(self, **kwargs) -> None:
@@ -103,9 +109,14 @@ class SimArmNode(CameraSourceNode):
             if path is not None:  # the episode starts there: no need to drive
                 scene.q = path[-1]
                 scene.set_joints(scene.q)
-            period = 1.0 / float(self.param("rate"))
+            image_period = 1.0 / float(self.param("rate"))
+            pose_rate = float(self.param("pose_rate"))
+            # With a pose rate of its own the arm ticks at that rate and renders at the image rate.
+            period = 1.0 / pose_rate if pose_rate > 0 else image_period
+            delay = float(self.param("motion_delay"))
             names = [f"joint_{i + 1}" for i in range(6)]
             truth = own_from_centred(self.T_world_centred, self.model.centre)
+            moves_at = next_image = time.monotonic()
             while self.running:
                 t0 = time.monotonic()
                 request = self.take_request()
@@ -116,16 +127,23 @@ class SimArmNode(CameraSourceNode):
                     else:
                         if not np.allclose(T_goal, request):
                             self.get_logger().info("next_view out of reach: moving to the nearest reachable pose")
-                        waypoints = path
-                if waypoints:
+                        waypoints, moves_at = path, t0 + delay
+                if waypoints and t0 >= moves_at:
                     step = float(self.param("joint_speed")) * period
                     delta = waypoints[0] - scene.q
                     scene.q = scene.q + min(1.0, step / max(np.abs(delta).max(), 1e-9)) * delta
                     scene.set_joints(scene.q)
                     if np.abs(waypoints[0] - scene.q).max() < 1e-9:
                         waypoints.pop(0)
-                frame = scene.render(scene.camera_pose())
-                stamp = self.publish_frame(frame.rgb, frame.T_world_cam, frame.depth)
+                T_world_cam = scene.camera_pose()
+                if pose_rate > 0:
+                    self.publish_pose(T_world_cam)
+                if pose_rate > 0 and t0 < next_image - 0.5 * period:  # not yet time for an image
+                    self.wait(period - (time.monotonic() - t0))
+                    continue
+                next_image = max(next_image + image_period, t0)
+                frame = scene.render(T_world_cam)
+                stamp = self.publish_frame(frame.rgb, None if pose_rate > 0 else frame.T_world_cam, frame.depth)
                 js = JointState(name=names, position=[float(v) for v in scene.q])
                 js.header.stamp = stamp
                 self.joints_pub.publish(js)

@@ -99,3 +99,18 @@ def test_camera_poses_from_tf_need_tf2_ros(ros, world):
     proc = recognizer(ros, world, "-p", "camera_pose_source:=tf")
     assert proc.wait(timeout=30) == 2
     assert "needs tf2_ros" in ros.logs() and "Traceback" not in ros.logs()
+
+
+def test_the_simulated_arm_planning_first_with_its_own_pose_clock(ros, world):
+    from geometry_msgs.msg import PoseStamped
+
+    ros.start("fd-sim-arm", "-p", f"config:={world / 'objects.yaml'}", "-p", "object:=cube", "-p", "seed:=1",
+              "-p", "motion_delay:=1.0", "-p", "pose_rate:=20.0")
+    ros.wait_for_message("/camera/pose", PoseStamped)
+    recognizer(ros, world)
+    ok, doc = ros.trigger(timeout=120)
+    assert doc["object"] == "cube", (doc, ros.logs())
+    views = views_of(doc)
+    assert len(views) >= 2
+    assert_distinct(views)
+    assert "not taken" not in ros.logs()
