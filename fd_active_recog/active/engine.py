@@ -62,7 +62,6 @@ class Step:
     def to_json(self) -> dict:
         """JSON-ready mapping (the same object the ROS node publishes)."""
         return {
-            "refused_views": [d.tolist() for d in self.refused],
             "index": self.index,
             "T_world_cam": self.T_world_cam.tolist(),
             "flags": self.flags,
@@ -72,6 +71,7 @@ class Step:
             "plan": None if self.plan is None else self.plan.to_json(),
             "next_view": None if self.next_view is None else self.next_view.tolist(),
             "stop_reason": self.stop_reason,
+            "refused_views": [d.tolist() for d in self.refused],
             "timings_ms": self.timings_ms,
         }
 

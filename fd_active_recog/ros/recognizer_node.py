@@ -295,8 +295,8 @@ class RecognizerNode(Node):
                     return found
                 now = time.monotonic()
                 if moved_at is None and now >= motion_deadline:
-                    raise ViewNotTakenError(f"the camera did not start moving within {motion_deadline - start:.1f} s "
-                                        "of next_view")
+                    raise ViewNotTakenError(
+                        f"the camera did not start moving within {motion_deadline - start:.1f} s of next_view")
                 if now >= deadline:
                     newer = [x for x in self._images if x[1] > after_ns]
                     if newer and self._camera_info is None:
