@@ -132,3 +132,13 @@ def camera(ros, world, obj, *extra, wait_topic="/camera/pose"):
 
 def recognizer(ros, world, *extra):
     return ros.start("fd-recognizer", "-p", f"database:={world / 'db.npz'}", *extra)
+
+
+def sim_arm(ros, world, obj, *extra, wait=True):
+    from geometry_msgs.msg import PoseStamped
+
+    proc = ros.start("fd-sim-arm", "-p", f"config:={world / 'objects.yaml'}", "-p", f"object:={obj}",
+                     "-p", "seed:=1", *extra)
+    if wait:
+        ros.wait_for_message("/camera/pose", PoseStamped)
+    return proc

@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 import pytest
-from ros_harness import camera, recognizer
+from ros_harness import camera, recognizer, sim_arm
 
 from fd_active_recog.io.pose_pairing import same_view
 
@@ -22,6 +22,17 @@ def assert_distinct(views):
         assert not same_view(a, b), "a view was counted twice"
 
 
+def assert_each_view_taken_once(ros, obj: str) -> None:
+    """One episode: the right object from at least two distinct views, and no request refused (a
+    late arm is waited for, not refused)."""
+    ok, doc = ros.trigger(timeout=120)
+    assert doc["object"] == obj, (doc, ros.logs())
+    views = views_of(doc)
+    assert len(views) >= 2
+    assert_distinct(views)
+    assert "not taken" not in ros.logs(), ros.logs()
+
+
 @pytest.mark.parametrize("delay,pose_rate,stop_short", [(0.0, 30.0, False), (1.5, 30.0, False), (1.5, 0.0, True)],
                          ids=["prompt-30Hz-poses", "late-1.5s-30Hz-poses", "late-stops-short"])
 def test_a_late_slow_arm_gives_the_same_answer_with_distinct_views(ros, world, delay, pose_rate, stop_short):
@@ -29,13 +40,7 @@ def test_a_late_slow_arm_gives_the_same_answer_with_distinct_views(ros, world, d
     camera(ros, world, "duck", "-p", f"motion_delay:={delay}", "-p", "move_time:=0.8", "-p", f"pose_rate:={pose_rate}",
            *limits)
     recognizer(ros, world)
-    ok, doc = ros.trigger(timeout=120)
-    assert doc["object"] == "duck", (doc, ros.logs())
-    views = views_of(doc)
-    assert len(views) >= 2
-    assert_distinct(views)
-    log = ros.logs()
-    assert "not taken" not in log, log  # a late arm is waited for, not refused
+    assert_each_view_taken_once(ros, "duck")
 
 
 def test_an_arm_that_never_moves_is_refused_not_counted(ros, world):
@@ -102,15 +107,6 @@ def test_camera_poses_from_tf_need_tf2_ros(ros, world):
 
 
 def test_the_simulated_arm_planning_first_with_its_own_pose_clock(ros, world):
-    from geometry_msgs.msg import PoseStamped
-
-    ros.start("fd-sim-arm", "-p", f"config:={world / 'objects.yaml'}", "-p", "object:=cube", "-p", "seed:=1",
-              "-p", "motion_delay:=1.0", "-p", "pose_rate:=20.0")
-    ros.wait_for_message("/camera/pose", PoseStamped)
+    sim_arm(ros, world, "cube", "-p", "motion_delay:=1.0", "-p", "pose_rate:=20.0")
     recognizer(ros, world)
-    ok, doc = ros.trigger(timeout=120)
-    assert doc["object"] == "cube", (doc, ros.logs())
-    views = views_of(doc)
-    assert len(views) >= 2
-    assert_distinct(views)
-    assert "not taken" not in ros.logs()
+    assert_each_view_taken_once(ros, "cube")

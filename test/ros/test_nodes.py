@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ros_harness import camera, recognizer
+from ros_harness import camera, recognizer, sim_arm
 
 from fd_active_recog.objects.models import load_objects_config
 
@@ -223,16 +223,6 @@ def test_outputs_are_published(ros, world):
         executor.spin_once(timeout_sec=0.1)
     executor.remove_node(ros.node)
     assert late and late[0].header.stamp == stamp
-
-
-def sim_arm(ros, world, obj, *extra, wait=True):
-    from geometry_msgs.msg import PoseStamped
-
-    proc = ros.start("fd-sim-arm", "-p", f"config:={world / 'objects.yaml'}", "-p", f"object:={obj}",
-                     "-p", "seed:=1", *extra)
-    if wait:
-        ros.wait_for_message("/camera/pose", PoseStamped)
-    return proc
 
 
 @pytest.mark.parametrize("obj,planner", [("bunny", "nbv"), ("duck", "random")])
