@@ -131,6 +131,7 @@ class RecognizerNode(Node):
         self._poses = PoseHistory(max_poses=20000, max_age_ns=POSE_MEMORY_NS)
         self._pose_arrivals: deque = deque(maxlen=20000)  # (steady arrival ns, stamp, T)
         self._pose_count = 0  # poses received in all
+        self._last_pose_frame: str | None = None
         self._stopping = threading.Event()
         self._camera_info: CameraInfo | None = None
         sensor_qos = COMMAND if bool(self._param("reliable")) else SENSOR
@@ -221,10 +222,13 @@ class RecognizerNode(Node):
         except ValueError as exc:
             self.get_logger().warn(f"ignoring camera pose: {exc}", throttle_duration_sec=5.0)
             return
-        world = str(self._param("world_frame"))
-        if msg.header.frame_id and msg.header.frame_id.lstrip("/") != world:
-            self.get_logger().warn(f"camera poses arrive in frame {msg.header.frame_id!r}, not world_frame "
-                                   f"{world!r}: they are taken as poses in {world!r}", once=True)
+        frame = msg.header.frame_id
+        if frame != self._last_pose_frame:  # judged once per frame name, not at the pose rate
+            self._last_pose_frame = frame
+            world = str(self._param("world_frame"))
+            if frame and frame.lstrip("/") != world:
+                self.get_logger().warn(f"camera poses arrive in frame {frame!r}, not world_frame {world!r}: "
+                                       f"they are taken as poses in {world!r}", once=True)
         with self._lock:
             self._add_pose(stamp_ns(msg.header.stamp), T)
             self._new_frame.notify_all()
@@ -423,12 +427,13 @@ class RecognizerNode(Node):
         self.steps_pub.publish(String(data=json.dumps({**step.to_json(), "stamp_ns": stamp})))
         engine = self._engine
         # Each step's markers replace the last step's: fewer hypotheses leave no stale labels.
+        world = str(self._param("world_frame"))
         clear = Marker(action=Marker.DELETEALL)
-        clear.header.frame_id = str(self._param("world_frame"))
+        clear.header.frame_id = world
         markers = MarkerArray(markers=[clear])
         for i, h in enumerate(engine.tracker.hypotheses[:10]):
             m = Marker()
-            m.header.frame_id = str(self._param("world_frame"))
+            m.header.frame_id = world
             m.header.stamp = img_msg.header.stamp
             m.ns, m.id, m.type, m.action = "hypotheses", i, Marker.TEXT_VIEW_FACING, Marker.ADD
             m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in h.centre_world)

@@ -22,12 +22,16 @@ from .refine import ObservedView, RefineParams, refine_pose
 @dataclass
 class SilhouetteEvidence:
     """One view as the silhouette cue keeps it: the scene contour (in a camera aimed at it), its
-    kept spectrum, the camera pose, and the silhouette for refinement."""
+    kept spectrum, and the silhouette with its camera and camera pose (for refinement too)."""
 
     scene: SceneContour
     Zh: np.ndarray
-    T_world_cam: np.ndarray
     seen: ObservedView
+
+    @property
+    def T_world_cam(self) -> np.ndarray:
+        """Where the camera was."""
+        return self.seen.T_world_cam
 
 
 def pair_energy(moduli: np.ndarray, n: int) -> np.ndarray:
@@ -62,7 +66,7 @@ class SilhouetteCue(Cue):
         evidence = None
         if single.scene is not None:  # set whenever the image gave a usable contour
             scene = single.scene
-            evidence = SilhouetteEvidence(scene, scene.Z[self.db.k_index], view.T_world_cam,
+            evidence = SilhouetteEvidence(scene, scene.Z[self.db.k_index],
                                           ObservedView(mask, view.camera, np.asarray(view.T_world_cam, float)))
         return Proposal(single.candidates, evidence, single.flags, mask)
 
