@@ -228,3 +228,63 @@ class ShadedRenderer:
         rgb, depth = self._renderer.render(scene)
         return ShadedView(np.ascontiguousarray(rgb[:, :, :3]), (depth > 0).astype(np.uint8), depth)
 
+
+
+def rasterize_depth(vertices_cam: np.ndarray, faces: np.ndarray, camera: CameraIntrinsics) -> np.ndarray:
+    """Depth image (H, W) float32, metres along the optical axis, 0 where no face is hit.
+
+    A z-buffer over pixel centres: each face covers the centres inside its projection (same
+    half-open rule as `rasterize_silhouette`), and its depth there is the exact intersection of
+    the pixel's ray with the face's plane, not an interpolation. Faces with a vertex behind the
+    near plane are left out. Vectorised over faces and covered pixels.
+    """
+    H, W = camera.height, camera.width
+    depth = np.full(H * W, np.inf)
+    faces = np.asarray(faces, dtype=np.int64)
+    if len(faces) == 0:
+        return np.zeros((H, W), np.float32)
+    P = np.asarray(vertices_cam, dtype=float)
+    z = P[:, 2]
+    zs = np.where(z > NEAR_PLANE, z, 1.0)
+    u = camera.fx * P[:, 0] / zs + camera.cx
+    v = camera.fy * P[:, 1] / zs + camera.cy
+    keep = (z[faces] > NEAR_PLANE).all(axis=1)
+    uf, vf = u[faces[keep]], v[faces[keep]]  # (F, 3)
+    A, B, C = (P[faces[keep][:, i]] for i in range(3))
+    normal = np.cross(B - A, C - A)
+    offset = np.einsum("ij,ij->i", normal, A)
+    c0 = np.clip(np.ceil(uf.min(axis=1)), 0, W).astype(np.int64)
+    c1 = np.clip(np.ceil(uf.max(axis=1)), 0, W).astype(np.int64)  # exclusive
+    r0 = np.clip(np.ceil(vf.min(axis=1)), 0, H).astype(np.int64)
+    r1 = np.clip(np.ceil(vf.max(axis=1)), 0, H).astype(np.int64)
+    bw, bh = np.maximum(c1 - c0, 0), np.maximum(r1 - r0, 0)
+    counts = bw * bh
+    live = np.nonzero(counts)[0]
+    # Bound memory: faces are taken in chunks of about four million candidate pixels.
+    chunk_of = np.cumsum(counts[live]) // 4_000_000
+    for c in np.unique(chunk_of):
+        chunk = live[chunk_of == c]
+        n = counts[chunk]
+        f = np.repeat(chunk, n)
+        k = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
+        col = c0[f] + k % bw[f]
+        row = r0[f] + k // bw[f]
+        # Edge functions at the pixel centre; inside when all three agree in sign.
+        e = [(uf[f, (i + 1) % 3] - uf[f, i]) * (row - vf[f, i]) - (vf[f, (i + 1) % 3] - vf[f, i]) * (col - uf[f, i])
+             for i in range(3)]
+        inside = ((e[0] >= 0) & (e[1] >= 0) & (e[2] >= 0)) | ((e[0] <= 0) & (e[1] <= 0) & (e[2] <= 0))
+        f, col, row = f[inside], col[inside], row[inside]
+        ray = np.stack([(col - camera.cx) / camera.fx, (row - camera.cy) / camera.fy, np.ones(len(f))], axis=1)
+        denom = np.einsum("ij,ij->i", normal[f], ray)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            zz = offset[f] / denom
+        ok = np.isfinite(zz) & (zz > NEAR_PLANE)
+        np.minimum.at(depth, row[ok] * W + col[ok], zz[ok])
+    depth[~np.isfinite(depth)] = 0.0
+    return depth.reshape(H, W).astype(np.float32)
+
+
+def render_model_depth(vertices: np.ndarray, faces: np.ndarray, T_cam_obj: np.ndarray,
+                       camera: CameraIntrinsics) -> np.ndarray:
+    """Depth image of a mesh (vertices in its own frame) placed at T_cam_obj."""
+    return rasterize_depth(transform_points(T_cam_obj, vertices), faces, camera)

@@ -1,0 +1,1 @@
+"""Depth cue (method B): point clouds of depth views, surface-normal descriptors, distances, ICP."""

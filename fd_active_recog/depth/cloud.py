@@ -1,0 +1,179 @@
+"""Point clouds of depth views (B): back-projection, voxel grid, outlier removal, neighbourhoods, normals.
+
+The plumbing follows PCL 1.13, the reference implementation paper B used, so that the
+descriptors built on it can be checked against PCL on the same points: a voxel grid keeps the
+centroid of each occupied voxel (pcl::VoxelGrid), outliers are points whose mean distance to
+their k nearest neighbours is above mean + std_mul * std (pcl::StatisticalOutlierRemoval), and a
+normal is the eigenvector of the smallest eigenvalue of the neighbourhood's covariance, turned
+to the viewpoint, with curvature lambda_0 / (lambda_0 + lambda_1 + lambda_2)
+(pcl::NormalEstimation). Neighbour searches use scipy's cKDTree, which the package already
+depends on (docs/depth.md says why not Open3D).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..errors import ImageError
+from ..geometry.camera import CameraIntrinsics
+
+
+@dataclass(frozen=True)
+class CloudSettings:
+    """How a depth view becomes an oriented cloud; radii are in voxel leaves, so that every
+    object, large or small, is described at the same relative resolution."""
+
+    voxel_divisions: int = 32  # voxel leaf = cloud diameter / voxel_divisions
+    min_leaf: float = 0.001  # metres: below this a leaf finer than sensor noise buys nothing
+    outlier_neighbours: int = 16
+    outlier_std: float = 2.5
+    normal_radius: float = 3.0  # leaves
+    feature_radius: float = 5.0  # leaves
+    min_points: int = 30  # fewer points after filtering: the view has no usable depth
+
+
+@dataclass(frozen=True)
+class OrientedCloud:
+    """Points with unit normals turned to the viewpoint, in the camera's optical frame."""
+
+    points: np.ndarray  # (N, 3) metres
+    normals: np.ndarray  # (N, 3)
+    curvature: np.ndarray  # (N,)
+    leaf: float  # voxel leaf the cloud was reduced with, metres (radii scale with it)
+    viewpoint: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+
+@dataclass(frozen=True)
+class Neighbourhoods:
+    """Radius neighbourhoods of every point as one flat list (CSR), each sorted by distance with
+    the point itself first, as PCL's sorted radius search returns them."""
+
+    start: np.ndarray  # (N + 1,) slice of each point's neighbours
+    index: np.ndarray  # (E,) neighbour indices
+    sq_distance: np.ndarray  # (E,) squared distances
+
+    @classmethod
+    def of(cls, points: np.ndarray, radius: float, tree: cKDTree | None = None) -> Neighbourhoods:
+        """Every point's neighbours within `radius` (inclusive), itself included."""
+        tree = tree if tree is not None else cKDTree(points)
+        pairs = tree.sparse_distance_matrix(tree, radius, output_type="ndarray")
+        i, j, d = pairs["i"], pairs["j"], pairs["v"]
+        # By point, then by distance (self first, at 0): one float key, d / radius < 1 being
+        # a fraction of one point step; a stable sort keeps exact ties in the search's order.
+        order = np.argsort(i + d / (2.0 * radius) if radius > 0 else i, kind="stable")
+        i, j, d = i[order], j[order], d[order]
+        start = np.searchsorted(i, np.arange(len(points) + 1))
+        return cls(start, j.astype(np.int64), d * d)
+
+    @property
+    def counts(self) -> np.ndarray:
+        """Neighbours of each point, itself included."""
+        return np.diff(self.start)
+
+    @property
+    def owner(self) -> np.ndarray:
+        """The point each entry belongs to."""
+        return np.repeat(np.arange(len(self.start) - 1), self.counts)
+
+
+def back_project(depth: np.ndarray, camera: CameraIntrinsics, mask: np.ndarray | None = None) -> np.ndarray:
+    """Points (N, 3) in the optical frame of the valid depth pixels (finite, > 0) inside `mask`."""
+    if depth.shape != (camera.height, camera.width):
+        raise ImageError(
+            f"depth image is {depth.shape[1]}x{depth.shape[0]} but the camera is {camera.width}x{camera.height}"
+        )
+    valid = np.isfinite(depth) & (depth > 0)
+    if mask is not None:
+        valid &= mask.astype(bool)
+    rows, cols = np.nonzero(valid)
+    z = depth[rows, cols].astype(float)
+    if camera.has_distortion:
+        xy = camera.normalize(np.stack([cols, rows], axis=1).astype(float))
+    else:
+        xy = np.stack([(cols - camera.cx) / camera.fx, (rows - camera.cy) / camera.fy], axis=1)
+    return np.column_stack([xy * z[:, None], z])
+
+
+def voxel_downsample(points: np.ndarray, leaf: float) -> np.ndarray:
+    """Centroid of the points in each occupied voxel of side `leaf` (pcl::VoxelGrid)."""
+    if len(points) == 0:
+        return points.reshape(0, 3)
+    cells = np.floor(points / leaf).astype(np.int64)
+    cells -= cells.min(axis=0)
+    span = cells.max(axis=0) + 1
+    key = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]  # one integer per voxel
+    _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
+    sums = np.stack([np.bincount(inverse, points[:, k], minlength=len(counts)) for k in range(3)], axis=1)
+    return sums / counts[:, None]
+
+
+def remove_outliers(points: np.ndarray, neighbours: int, std_mul: float) -> np.ndarray:
+    """Points whose mean distance to their k nearest is at most mean + std_mul * std
+    (pcl::StatisticalOutlierRemoval)."""
+    if len(points) <= neighbours:
+        return points
+    dist, _ = cKDTree(points).query(points, neighbours + 1)
+    mean = dist[:, 1:].mean(axis=1)
+    return points[mean <= mean.mean() + std_mul * mean.std()]
+
+
+def estimate_normals(
+    points: np.ndarray, radius: float, viewpoint: np.ndarray | None = None, tree: cKDTree | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Unit normals and curvature from each radius neighbourhood's covariance, turned to the
+    viewpoint (pcl::NormalEstimation); NaN where fewer than 3 neighbours."""
+    viewpoint = np.zeros(3) if viewpoint is None else np.asarray(viewpoint, float)
+    nb = Neighbourhoods.of(points, radius, tree)
+    owner, n = nb.owner, nb.counts.astype(float)
+    q = points[nb.index]
+    mean = np.stack([np.bincount(owner, q[:, k], minlength=len(points)) for k in range(3)], axis=1) / n[:, None]
+    d = q - mean[owner]
+    cov = np.empty((len(points), 3, 3))
+    for a in range(3):
+        for b in range(a, 3):
+            cov[:, a, b] = cov[:, b, a] = np.bincount(owner, d[:, a] * d[:, b], minlength=len(points)) / n
+    evals, evecs = np.linalg.eigh(cov)
+    normals = evecs[:, :, 0]
+    total = evals.sum(axis=1)
+    curvature = np.divide(evals[:, 0], total, out=np.zeros(len(points)), where=total > 0)
+    flip = np.einsum("ij,ij->i", viewpoint - points, normals) < 0
+    normals[flip] *= -1.0
+    few = n < 3
+    normals[few] = np.nan
+    curvature[few] = np.nan
+    return normals, curvature
+
+
+def cloud_diameter(points: np.ndarray) -> float:
+    """Diagonal of the axis-aligned bounding box."""
+    return float(np.linalg.norm(points.max(axis=0) - points.min(axis=0))) if len(points) else 0.0
+
+
+def oriented_cloud(points: np.ndarray, settings: CloudSettings = CloudSettings()) -> OrientedCloud:
+    """Raw camera-frame points -> voxel grid, outlier removal, normals (points without a normal dropped)."""
+    points = points[np.isfinite(points).all(axis=1)]
+    if len(points) < settings.min_points:
+        raise ImageError(f"the depth view has {len(points)} valid object points, fewer than {settings.min_points}")
+    leaf = max(cloud_diameter(points) / settings.voxel_divisions, settings.min_leaf)
+    reduced = remove_outliers(voxel_downsample(points, leaf), settings.outlier_neighbours, settings.outlier_std)
+    normals, curvature = estimate_normals(reduced, settings.normal_radius * leaf)
+    ok = np.isfinite(normals).all(axis=1)
+    if ok.sum() < settings.min_points:
+        raise ImageError(f"the depth view has {int(ok.sum())} points with a normal, fewer than {settings.min_points}")
+    return OrientedCloud(reduced[ok], normals[ok], curvature[ok], leaf)
+
+
+def cloud_from_depth(
+    depth: np.ndarray, camera: CameraIntrinsics, mask: np.ndarray | None = None,
+    settings: CloudSettings = CloudSettings(),
+) -> OrientedCloud:
+    """The object's oriented cloud from a depth image (metres; NaN or 0 for no return)."""
+    if depth.ndim != 2 or depth.dtype.kind != "f":
+        raise ImageError(f"a depth image must be 2-D float metres, got {depth.dtype} with shape {depth.shape}")
+    return oriented_cloud(back_project(depth, camera, mask), settings)

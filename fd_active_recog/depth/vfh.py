@@ -1,0 +1,129 @@
+"""VFH and CVFH (B): global descriptors of a view, as PCL 1.13 computes them.
+
+VFH (308 bins) is four 45-bin histograms of the pair features between the cloud's centroid
+(with the mean normal) and every point, then 128 bins of the cosine between each normal and
+the direction from the centroid to the viewpoint. Three quirks of PCL 1.13 are kept so that
+histograms compare with PCL's bin for bin: it bins f2 and f3 (cosines) with the angle formula
+(f + pi) / 2pi, so they fill only the middle third of their bins; by default it leaves the
+distance histogram f4 empty; and with its own centroid the viewpoint cosines come out shrunk
+(see `vfh_histogram`). CVFH is VFH about each smooth region: points of low curvature grown
+into regions whose neighbouring normals differ by less than an angle, each region's centroid
+and mean normal taking the centroid's place, with the distance histogram filled and
+normalised by the largest distance to that centroid, and bins left as counts."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from .cloud import Neighbourhoods, estimate_normals
+from .pfh import angle_bin, pair_features
+
+VFH_BINS = 308
+_FEATURE_BINS = 45
+_VIEWPOINT_BINS = 128
+
+
+@dataclass(frozen=True)
+class CvfhParams:
+    """pcl::CVFHEstimation's parameters; PCL's defaults assume a 5 mm voxel grid (leaf 0.005)."""
+
+    eps_angle: float = 0.125  # radians between neighbouring normals inside a region
+    curvature: float = 0.03  # points above this curvature are edges or noise
+    cluster_tolerance: float = 0.015  # metres
+    min_points: int = 50
+    radius_normals: float = 0.015  # metres, normals re-estimated on the smooth points
+
+    @classmethod
+    def for_leaf(cls, leaf: float) -> CvfhParams:
+        """PCL's defaults scaled from its 5 mm leaf to `leaf`."""
+        return cls(cluster_tolerance=3 * leaf, radius_normals=3 * leaf)
+
+
+def vfh_histogram(
+    points: np.ndarray,
+    normals: np.ndarray,
+    viewpoint: np.ndarray = np.zeros(3),  # noqa: B008 - read-only default
+    centroid: np.ndarray | None = None,
+    centroid_normal: np.ndarray | None = None,
+    normalize_bins: bool = True,
+    size_component: bool = False,
+    normalize_distances: bool = False,
+) -> np.ndarray:
+    """VFH (308,) of a cloud about its centroid, or a given centroid and normal (pcl::VFHEstimation)."""
+    n = len(points)
+    c = points.mean(axis=0) if centroid is None else np.asarray(centroid, float)
+    cn = normals.mean(axis=0) if centroid_normal is None else np.asarray(centroid_normal, float)
+    f, ok = pair_features(np.broadcast_to(c, (n, 3)), np.broadcast_to(cn, (n, 3)), points, normals)
+    f = f[ok]
+    hist = np.zeros(VFH_BINS)
+    incr = 100.0 / (n - 1) if normalize_bins else 1.0
+    for part in range(3):
+        hist[part * _FEATURE_BINS:(part + 1) * _FEATURE_BINS] = incr * np.bincount(
+            angle_bin(f[:, part], _FEATURE_BINS), minlength=_FEATURE_BINS)
+    if size_component:
+        if normalize_distances:
+            scale = float(np.max(np.linalg.norm(points - c, axis=1)))
+            raw = np.floor(_FEATURE_BINS * (f[:, 3] / scale))
+        else:
+            raw = np.rint(f[:, 3] * 100)
+        bins = np.clip(raw, 0, _FEATURE_BINS - 1).astype(np.int64)
+        hist[3 * _FEATURE_BINS:4 * _FEATURE_BINS] = incr * np.bincount(bins, minlength=_FEATURE_BINS)
+    d = np.asarray(viewpoint, float) - c
+    # PCL normalises viewpoint - centroid as a 4-vector; its own centroid (compute3DCentroid)
+    # carries w = 1, a given one w = 0, so with its own the cosine comes out shrunk by
+    # |d| / sqrt(|d|^2 + 1). Kept, for bin-for-bin agreement.
+    d /= np.sqrt(d @ d + (1.0 if centroid is None else 0.0))
+    alpha = (normals @ d + 1.0) * 0.5
+    bins = np.clip(np.floor(alpha * _VIEWPOINT_BINS), 0, _VIEWPOINT_BINS - 1).astype(np.int64)
+    vp_incr = 100.0 / n if normalize_bins else 1.0
+    hist[4 * _FEATURE_BINS:] = vp_incr * np.bincount(bins, minlength=_VIEWPOINT_BINS)
+    return hist
+
+
+def smooth_regions(points: np.ndarray, curvature: np.ndarray, params: CvfhParams,
+                   viewpoint: np.ndarray = np.zeros(3)) -> tuple[np.ndarray, list[np.ndarray]]:  # noqa: B008
+    """CVFH's smooth points with their re-estimated normals, and its regions (index arrays into
+    them, ordered by their first point): the connected parts of the graph joining neighbours
+    within the tolerance whose normals differ by less than eps_angle, which is what PCL's
+    seeded region growing (extractEuclideanClustersSmooth) finds."""
+    smooth = points[curvature <= params.curvature]
+    if len(smooth) < params.min_points:
+        return smooth, []
+    tree = cKDTree(smooth)
+    normals, _ = estimate_normals(smooth, params.radius_normals, viewpoint, tree)
+    nb = Neighbourhoods.of(smooth, params.cluster_tolerance, tree)
+    a, b = nb.owner, nb.index
+    with np.errstate(invalid="ignore"):
+        close = np.arccos(np.einsum("ij,ij->i", normals[a], normals[b])) < params.eps_angle
+    edge = close & (a != b)
+    graph = sparse.csr_matrix((np.ones(int(edge.sum())), (a[edge], b[edge])), shape=(len(smooth),) * 2)
+    _, labels = connected_components(graph, directed=False)
+    regions = [np.nonzero(labels == k)[0] for k in np.unique(labels)]
+    regions = [r for r in regions if len(r) >= params.min_points]
+    regions.sort(key=lambda r: int(r[0]))
+    return np.column_stack([smooth, normals]), regions
+
+
+def cvfh_histograms(points: np.ndarray, normals: np.ndarray, curvature: np.ndarray,
+                    params: CvfhParams) -> np.ndarray:
+    """CVFH (R, 308): one VFH of the whole cloud about each smooth region (pcl::CVFHEstimation);
+    one VFH about the cloud's centroid when no region is large enough. As in PCL 1.13, the
+    viewpoint is the sensor at the origin of the cloud's frame (PCL's setViewPoint does not
+    reach the inner VFH), so clouds must be in the camera frame."""
+    origin = np.zeros(3)
+    smooth, regions = smooth_regions(points, curvature, params, origin)
+    common = dict(viewpoint=origin, normalize_bins=False, size_component=True, normalize_distances=True)
+    if not regions:
+        return vfh_histogram(points, normals, centroid=points.mean(axis=0), **common)[None]
+    out = []
+    for r in regions:
+        mean_normal = smooth[r, 3:].mean(axis=0)
+        mean_normal /= np.linalg.norm(mean_normal)
+        out.append(vfh_histogram(points, normals, centroid=smooth[r, :3].mean(axis=0),
+                                 centroid_normal=mean_normal, **common))
+    return np.stack(out)
