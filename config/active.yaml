@@ -4,6 +4,8 @@ active:
   max_views: 6
   min_views: 2                # confirm a settled answer from a second view (one silhouette leaves depth loose)
   confidence_margin: 6.0      # stop when the best class leads the next by this much cost
+  use_silhouette: true
+  use_depth: true             # used when the database was built with --depth and views have depth
   planner:
     tie_tolerance: 0.1        # energies within 10 % of the best: take the shortest move
     min_separation_deg: 5.0   # never revisit a viewpoint closer than this

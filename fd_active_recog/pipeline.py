@@ -1,23 +1,32 @@
 """The engine as the package's faces build it: the active parameter file and the cues of a database.
 
 The engine (active/) knows cues only through their interface; this is the one place that
-chooses them. A silhouette database gives the silhouette cue.
+chooses them. A silhouette database gives the silhouette cue; one built with depth, the depth
+cue too.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import time
+from dataclasses import dataclass, field, replace
+from enum import StrEnum
 from pathlib import Path
 
+import numpy as np
+
+from .active.cue import Cue, View
 from .active.engine import Engine, EpisodeParams
-from .active.hypotheses import HypothesisParams
+from .active.hypotheses import HypothesisParams, HypothesisTracker
 from .active.nbv import PlannerKind, PlannerParams, Reachability
 from .config import params_from_mapping, read_param_block
+from .depth.cue import DepthCue
+from .depth.icp import IcpParams
 from .errors import ConfigError
+from .geometry.frames import make_transform, own_from_centred
 from .objects.models import ObjectModel
 from .silhouette.cue import SilhouetteCue
 from .silhouette.database import Database
-from .silhouette.recognizer import RecognizerParams
+from .silhouette.recognizer import RecognizerParams, SingleViewRecognizer
 from .silhouette.refine import RefineParams
 
 # Wider single-view candidate sets than for one-shot recognition: the views decide.
@@ -29,7 +38,9 @@ class ActiveParams(EpisodeParams):
     """An active parameter file (config/active.yaml): the episode's rules and the silhouette cue's settings."""
 
     recognizer: RecognizerParams = field(default_factory=lambda: RecognizerParams(**ACTIVE_RECOGNIZER))
-    final_refine: bool = True  # refine the result's pose on the seen silhouettes (needs the meshes)
+    final_refine: bool = True  # refine the result's pose on the seen views (needs the meshes)
+    use_silhouette: bool = True
+    use_depth: bool = True  # when the database holds depth signatures and the views come with depth
     refine: RefineParams = field(default_factory=RefineParams)
 
     @classmethod
@@ -57,5 +68,101 @@ class ActiveParams(EpisodeParams):
 def make_engine(db: Database, params: ActiveParams = ActiveParams(), planner: str = PlannerKind.NBV, seed: int = 0,
                 models: list[ObjectModel | None] | None = None) -> Engine:
     """An engine over `db` with the cues it supports; `models` (database order) for the final refinement."""
-    cue = SilhouetteCue(db, params.recognizer, params.hypotheses, params.refine if params.final_refine else None)
-    return Engine(db, [cue], params, planner, seed, models)
+    return Engine(db, make_cues(db, params, models), params, planner, seed, models)
+
+
+def make_cues(db: Database, params: ActiveParams = ActiveParams(),
+              models: list[ObjectModel | None] | None = None) -> list[Cue]:
+    """The cues that are on and that the database supports, silhouette first (its segmentation
+    serves the depth cue)."""
+    cues: list[Cue] = []
+    if params.use_silhouette:
+        cues.append(SilhouetteCue(db, params.recognizer, params.hypotheses,
+                                  params.refine if params.final_refine else None))
+    if params.use_depth and db.depth is not None:
+        cues.append(DepthCue(db, models, IcpParams() if params.final_refine else None,
+                             energy_unit=params.hypotheses.sigma_f))
+    if not cues:
+        raise ConfigError("no cue is on: set use_silhouette, or use_depth with a database built with --depth")
+    return cues
+
+
+class CueMode(StrEnum):
+    """Which cues rank a single view (`recognize --cue`)."""
+
+    SILHOUETTE = "silhouette"
+    DEPTH = "depth"
+    FUSED = "fused"
+
+
+class SingleViewFusion:
+    """One view ranked by the cues that are on: each candidate (object + pose, from the
+    silhouette's recognition and the depth cue's class distance) scored by every cue on the
+    view, costs added (the engine's tracker over one view), the best pose refined by ICP."""
+
+    def __init__(self, db: Database, mode: CueMode | str, recognizer: SingleViewRecognizer,
+                 models: list[ObjectModel | None] | None = None,
+                 costs: HypothesisParams = HypothesisParams()) -> None:
+        self.mode = CueMode(mode)
+        if self.mode is not CueMode.SILHOUETTE and db.depth is None:
+            raise ConfigError(f"--cue {self.mode} needs a database built with 'build-db --depth'")
+        self.db = db
+        self.recognizer = recognizer
+        self.costs = costs
+        self.silhouette = SilhouetteCue(db, recognizer.params, costs, refine=None)
+        self.depth = DepthCue(db, models, energy_unit=costs.sigma_f) if db.depth is not None else None
+
+    def recognize(self, image: np.ndarray, camera, distance: float | None, depth: np.ndarray | None) -> dict:
+        """The JSON line of one image: silhouette recognition's keys, ranked by the chosen cues,
+        plus `cue`, each candidate's per-cue `costs`, and the depth view's summary."""
+        single = self.recognizer.recognize(image, camera, distance)
+        out = {**single.to_json(), "cue": self.mode.value}
+        if self.mode is CueMode.SILHOUETTE or self.depth is None:
+            return out
+        t0 = time.perf_counter()
+        view = View(image, camera, np.eye(4), distance, depth,
+                    None if single.contour is None else single.contour.mask)
+        depth_prop = self.depth.propose(view)
+        sil_prop = self.silhouette.proposal_of(single, view)
+        out["flags"] = {**out["flags"], **{k: v for k, v in depth_prop.flags.items() if isinstance(v, bool)}}
+        ev = depth_prop.evidence
+        out["depth"] = {"error": depth_prop.flags.get("depth_error")} if ev is None else {
+            "error": None, "points": len(ev.cloud), "leaf_mm": round(ev.cloud.leaf * 1e3, 3),
+            "signatures": len(ev.signatures)}
+        use = [(self.silhouette, sil_prop.evidence)] if self.mode is CueMode.FUSED else []
+        use.append((self.depth, ev))
+        cues = [c for c, e in use]
+        evidence = [e for c, e in use]
+        if all(e is None for e in evidence):
+            out["timings_ms"] = {**out["timings_ms"], "depth": round((time.perf_counter() - t0) * 1e3, 4)}
+            return out
+        tracker = HypothesisTracker(self.db, cues, replace(self.costs, prune_margin=np.inf))
+        tracker.add_view(np.eye(4), evidence, [*sil_prop.candidates, *depth_prop.candidates])
+        hyps = tracker.hypotheses
+        per_cue = {c.name: (c.score(hyps, e) if e is not None else np.full(len(hyps), np.nan)) for c, e in use}
+        candidates = []
+        for i, h in enumerate(hyps):
+            T = h.T_world_obj(self.db.centres[h.object_index])
+            candidates.append({"object": h.object, "cost": round(h.cost, 6),
+                               "costs": {k: _finite(v[i]) for k, v in per_cue.items()},
+                               "distance": float(np.linalg.norm(T[:3, 3])), "pose": {"matrix": T.tolist()}})
+        if candidates and ev is not None:
+            best = hyps[0]
+            model = self.depth.models[best.object_index]
+            if model is not None and self.depth.icp is not None:
+                T_c = make_transform(best.R_world_obj, best.centre_world)
+                fit = self.depth.refine(model, T_c, [ev])
+                if fit is not None:
+                    T_ref = own_from_centred(fit[0], self.db.centres[best.object_index])
+                    candidates[0]["pose_before_icp"] = candidates[0]["pose"]
+                    candidates[0]["pose"] = {"matrix": T_ref.tolist()}
+                    out["icp"] = {"rms_before_mm": round(fit[1] * 1e3, 4), "rms_after_mm": round(fit[2] * 1e3, 4)}
+        out["candidates"] = candidates
+        out["objects"] = list(dict.fromkeys(c["object"] for c in candidates))
+        out["costs"] = candidates[0]["costs"] if candidates else None
+        out["timings_ms"] = {**out["timings_ms"], "depth": round((time.perf_counter() - t0) * 1e3, 4)}
+        return out
+
+
+def _finite(x: float) -> float | None:
+    return round(float(x), 6) if np.isfinite(x) else None

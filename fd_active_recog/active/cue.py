@@ -41,6 +41,8 @@ class View:
     camera: CameraIntrinsics
     T_world_cam: np.ndarray
     distance: float | None = None  # camera to object centre, metres, when the arm knows it (the size cue)
+    depth: np.ndarray | None = None  # (H, W) float metres registered to the image, NaN or 0 for no return
+    mask: np.ndarray | None = None  # the object's pixels as the first cue that found them saw them
 
 
 class PoseCandidate(Protocol):

@@ -7,7 +7,7 @@ differ only in where images come from and where the requested camera poses go.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -154,14 +154,16 @@ class Engine:
         return self.tracker.hypotheses[0].centre_world if self.tracker.hypotheses else None
 
     def observe(
-        self, image: np.ndarray, camera: CameraIntrinsics, T_world_cam: np.ndarray, distance: float | None = None
+        self, image: np.ndarray, camera: CameraIntrinsics, T_world_cam: np.ndarray, distance: float | None = None,
+        depth: np.ndarray | None = None,
     ) -> Step:
-        """Take one view (with the camera pose it was really taken from) and plan the next."""
+        """Take one view (with the camera pose it was really taken from, and its registered depth
+        image when there is one) and plan the next."""
         if self.done:
             raise ConfigError(f"episode already finished ({self.stop_reason}); call reset() first")
         timer = Timer()
-        view = View(image, camera, T_world_cam, distance)
-        proposals = [cue.propose(view) for cue in self.cues]
+        view = View(image, camera, T_world_cam, distance, depth)
+        proposals = propose_all(self.cues, view)
         timer.lap("recognize")
         k = len(self.steps)
         self.learn_reachability(T_world_cam)
@@ -279,13 +281,16 @@ class Engine:
         refined = None
         m = self.models[best.object_index] if self.models is not None else None
         for i, cue in enumerate(self.cues if m is not None else []):
-            # The first cue that refines poses refines the result, on every view it saw.
+            # Every cue that refines poses refines the result in turn, on every view it saw.
             seen = [view[i] for view in self.tracker.observations if view[i] is not None]
             fit = cue.refine(m, T_world_centred, seen)
             if fit is not None:
                 T_world_centred, before, after = fit
-                refined = {"iou_before": round(before, 4), "iou_after": round(after, 4)}
-                break
+                refined = refined or {}
+                if cue.name == "silhouette":  # the keys the silhouette refinement always had
+                    refined.update(iou_before=round(before, 4), iou_after=round(after, 4))
+                else:
+                    refined[cue.name] = {"before": round(before, 6), "after": round(after, 6)}
         classes = self.tracker.classes(self.sphere.directions)
         plausible = [c for c in classes if c[0].cost - classes[0][0].cost < self.params.confidence_margin]
         # Poses of one object that no reachable view can tell apart leave the answer settled: the
@@ -303,6 +308,18 @@ class Engine:
             refined,
         )
         return self._result
+
+
+def propose_all(cues: Sequence[Cue], view: View) -> list[Proposal]:
+    """Every cue's proposal for a view; the first object mask a cue finds is handed to the cues
+    after it (the depth cue takes the silhouette's segmentation)."""
+    out = []
+    for cue in cues:
+        p = cue.propose(view)
+        if view.mask is None and p.mask is not None:
+            view = replace(view, mask=p.mask)
+        out.append(p)
+    return out
 
 
 def result_document(result: Result, views: list[dict], seconds: float, stop_reason: StopReason | None = None) -> dict:

@@ -15,7 +15,7 @@ from ..geometry.frames import chordal_mean, invert_transform, rot_z, rotation_be
 from ..objects.models import ObjectModel
 from .database import Database
 from .match import constrained_fit, pose_search
-from .recognizer import RecognizerParams, SceneContour, SingleViewRecognizer
+from .recognizer import RecognizerParams, SceneContour, SingleViewRecognizer, ViewResult
 from .refine import ObservedView, RefineParams, refine_pose
 
 
@@ -61,7 +61,10 @@ class SilhouetteCue(Cue):
 
     def propose(self, view: View) -> Proposal:
         """Single-view candidates of the image; the scene contour as this view's evidence."""
-        single = self.recognizer.recognize(view.image, view.camera, view.distance)
+        return self.proposal_of(self.recognizer.recognize(view.image, view.camera, view.distance), view)
+
+    def proposal_of(self, single: ViewResult, view: View) -> Proposal:
+        """The proposal of a view some single-view recognizer of this database has already recognised."""
         mask = None if single.contour is None else single.contour.mask
         evidence = None
         if single.scene is not None:  # set whenever the image gave a usable contour

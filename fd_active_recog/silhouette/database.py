@@ -26,6 +26,7 @@ from tqdm import tqdm
 
 from .. import __version__
 from ..config import params_from_mapping
+from ..depth.views import DepthSettings, DepthViews, object_depth_views
 from ..errors import ConfigError, DatabaseError, FdError
 from ..geometry.camera import CameraIntrinsics
 from ..geometry.frames import make_transform
@@ -36,7 +37,8 @@ from .contour import DEFAULT_SAMPLES, contour_from_mask
 from .descriptors import fourier_descriptors, kept_indices, modulus_features, select_K
 
 FORMAT_NAME = "fd_active_recog.silhouette.database"
-FORMAT_VERSION = 1
+# 2: optional depth signatures (method B) beside the silhouette descriptors.
+FORMAT_VERSION = 2
 ARRAYS = (
     "directions",
     "neighbours",
@@ -94,6 +96,7 @@ class Database:
     prototypes: np.ndarray  # (C, 3)
     radii: np.ndarray  # (C,)
     cluster_start: np.ndarray  # (C + 1,) slice bounds of each cluster
+    depth: DepthViews | None = None  # depth signatures of the same rows, when built with depth
     moduli: np.ndarray = field(init=False, repr=False)  # |S|
     unit_moduli: np.ndarray = field(init=False, repr=False)  # |S| / ||S||, for (8)
     energy: np.ndarray = field(init=False, repr=False)  # S^* S, for (10)
@@ -148,6 +151,8 @@ class Database:
         target = Path(path)
         target.parent.mkdir(parents=True, exist_ok=True)
         arrays = {name: getattr(self, name) for name in ARRAYS}
+        if self.depth is not None:
+            arrays.update(self.depth.arrays())
         arrays["manifest"] = np.frombuffer(json.dumps(self.manifest).encode(), dtype=np.uint8)
         fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
         try:
@@ -209,19 +214,34 @@ def load_database(path: str | Path) -> Database:
                     f"{p} has database format version {version!r}, this build reads "
                     f"version {FORMAT_VERSION}: rebuild it with 'fd-active-recog build-db'"
                 )
-            missing = [a for a in ARRAYS if a not in npz.files]
+            depth_settings = _depth_settings(p, manifest)
+            wanted = [*ARRAYS, *(DepthViews.array_names(depth_settings) if depth_settings else [])]
+            missing = [a for a in wanted if a not in npz.files]
             if missing:
                 raise DatabaseError(f"{p} is incomplete: missing {missing}")
-            arrays = {a: npz[a] for a in ARRAYS}
+            arrays = {a: npz[a] for a in wanted}
     except DatabaseError:
         raise
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, UnicodeDecodeError) as exc:
         raise DatabaseError(f"{p} is corrupt or not a database: {exc}") from None
     _check_consistency(p, manifest, arrays)
     try:
-        return Database(manifest=manifest, **arrays)
+        depth = (DepthViews.from_arrays(depth_settings, arrays, len(arrays["view_object"]))
+                 if depth_settings else None)
+        return Database(manifest=manifest, depth=depth, **{a: arrays[a] for a in ARRAYS})
     except (ValueError, IndexError, TypeError) as exc:
         raise DatabaseError(f"{p} is corrupt: {exc}") from None
+
+
+def _depth_settings(p: Path, manifest: dict) -> DepthSettings | None:
+    """The depth settings a manifest records (None: a silhouette-only database)."""
+    block = manifest.get("depth")
+    if block is None:
+        return None
+    try:
+        return DepthSettings.from_mapping(block["settings"], "depth")
+    except (FdError, KeyError, TypeError) as exc:
+        raise DatabaseError(f"{p} has an unreadable depth block: {exc}") from None
 
 
 def _check_consistency(p: Path, manifest: dict, a: dict) -> None:
@@ -278,10 +298,12 @@ def render_setup(model: ObjectModel, settings: BuildSettings) -> tuple[CameraInt
     return cam, d
 
 
-def _object_views(model: ObjectModel, sphere: ViewSphere, settings: BuildSettings) -> dict:
+def _object_views(model: ObjectModel, sphere: ViewSphere, settings: BuildSettings,
+                  depth: DepthSettings | None = None) -> dict:
     t0 = time.perf_counter()
     cam, d = render_setup(model, settings)
     R_obj_cam = sphere.camera_rotations()
+    depth_views = object_depth_views(model, R_obj_cam, cam, d, depth) if depth else None
     n = settings.n_samples
     Z, valid = [], []
     for R in R_obj_cam:
@@ -296,7 +318,8 @@ def _object_views(model: ObjectModel, sphere: ViewSphere, settings: BuildSetting
         Z.append(fourier_descriptors(cam.normalize(contour.points)))
     Z = np.asarray(Z)
     valid = np.asarray(valid)
-    return {"Z": Z, "valid": valid, "camera": cam, "distance": d, "seconds": time.perf_counter() - t0}
+    return {"Z": Z, "valid": valid, "camera": cam, "distance": d, "depth": depth_views,
+            "seconds": time.perf_counter() - t0}
 
 
 def _object_rows(index: int, model: ObjectModel, out: dict, settings: BuildSettings) -> dict:
@@ -311,6 +334,7 @@ def _object_rows(index: int, model: ObjectModel, out: dict, settings: BuildSetti
         "Z": Z,
         "object": np.full(len(idx), index, dtype=np.int32),
         "view": idx.astype(np.int32),
+        "depth": [out["depth"][i] for i in idx] if out["depth"] is not None else None,
         "K": select_K(np.where(np.arange(n) == 0, 0, Z), settings.chi, scale=cam.fx),
         "manifest": {
             "name": model.name,
@@ -323,6 +347,7 @@ def _object_rows(index: int, model: ObjectModel, out: dict, settings: BuildSetti
             "distance": out["distance"],
             "camera": cam.to_dict(),
             "invalid_views": int((~out["valid"]).sum()),
+            "views_without_depth": (sum(out["depth"][i] is None for i in idx) if out["depth"] is not None else None),
             "build_seconds": out["seconds"],
         },
     }
@@ -369,6 +394,7 @@ def recluster(db: Database, clusters: int, seed: int = 0) -> Database:
         prototypes=prototypes,
         radii=radii,
         cluster_start=cluster_start.astype(np.int64),
+        depth=db.depth.reordered(order) if db.depth is not None else None,
     )
 
 
@@ -378,8 +404,10 @@ def build_database(
     settings: BuildSettings = BuildSettings(),
     progress: bool = True,
     workers: int = 1,
+    depth: DepthSettings | None = None,
 ) -> Database:
-    """Render every viewpoint of every model and build descriptors and clusters (`workers` processes)."""
+    """Render every viewpoint of every model and build descriptors and clusters (`workers`
+    processes); with `depth`, a depth view of every viewpoint and its signatures too (B)."""
     if not models:
         raise ConfigError("no objects to build a database from")
     names = [m.name for m in models]
@@ -387,7 +415,7 @@ def build_database(
         raise ConfigError(f"object names must be unique, got {names}")
     n = settings.n_samples
     started = time.perf_counter()
-    render = functools.partial(_object_views, sphere=sphere, settings=settings)
+    render = functools.partial(_object_views, sphere=sphere, settings=settings, depth=depth)
     pool = multiprocessing.get_context("fork").Pool(workers) if workers > 1 else None
     try:
         views = pool.imap(render, models) if pool else map(render, models)
@@ -416,8 +444,11 @@ def build_database(
         "view_sphere": {"subdivisions": sphere.subdivisions, "placement": sphere.placement, "views": len(sphere)},
         "settings": settings.__dict__,
         "K": K,
+        "depth": {"settings": depth.to_json()} if depth else None,
         "build_seconds": time.perf_counter() - started,
     }
+    depth_views = (DepthViews.assemble([s for r in per_object for s in r["depth"]], depth).reordered(order)
+                   if depth else None)
     return Database(
         manifest=manifest,
         directions=sphere.directions,
@@ -432,6 +463,7 @@ def build_database(
         prototypes=prototypes,
         radii=radii,
         cluster_start=cluster_start.astype(np.int64),
+        depth=depth_views,
     )
 
 

@@ -1,0 +1,231 @@
+"""The depth cue (B) behind the engine's cue interface: class distance (5) over the database's
+depth signatures, per-view hypothesis costs at the view each hypothesis predicts, the energy
+between predicted depth signatures, and point-to-plane ICP for the final pose.
+
+Costs are in units of `sigma`: the median distance (6) between a database view's signature and
+its nearest view-sphere neighbour of the same object, i.e. how much the signature changes over
+one step of the database's view sphere. A cost of 1 is a misfit of one such step.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..active.cue import Cue, Hypothesis, Proposal, View
+from ..errors import ConfigError, FdError
+from ..geometry.frames import invert_transform, make_transform, rot_z, rotation_between
+from ..objects.models import ObjectModel
+from .cloud import OrientedCloud, cloud_from_depth
+from .descriptors import view_signatures
+from .distances import grouped_min, pairwise
+from .icp import IcpParams, SurfaceSamples, icp_point_to_plane, point_to_plane_rms
+from .views import DepthViews
+
+ENERGY_COMPONENTS = 16
+ROLLS = 24  # in-plane rotations tried for a depth-only candidate (CVFH does not see the roll)
+
+
+@dataclass(frozen=True)
+class DepthCandidate:
+    """An object and the pose its best-matching database view implies."""
+
+    object_index: int
+    object: str
+    T_cam_obj: np.ndarray
+    row: int
+    distance: float  # (6) to that view, in sigmas
+
+
+@dataclass
+class DepthEvidence:
+    """One view as the depth cue keeps it: the object's cloud, its signatures, the camera pose."""
+
+    cloud: OrientedCloud
+    signatures: np.ndarray  # (S, bins)
+    T_world_cam: np.ndarray
+    row_cost: np.ndarray  # (database rows,) distance to every row, in sigmas
+
+    @property
+    def points_world(self) -> np.ndarray:
+        """The cloud in the world frame."""
+        T = self.T_world_cam
+        return self.cloud.points @ T[:3, :3].T + T[:3, 3]
+
+
+class DepthCue(Cue):
+    """Method B as a cue; needs a database built with depth (`build-db --depth`)."""
+
+    name = "depth"
+
+    def __init__(self, db, models: Sequence[ObjectModel | None] | None = None, icp: IcpParams | None = IcpParams(),
+                 max_candidates: int = 8, energy_unit: float = 0.01) -> None:
+        """`db` a Database with depth views; `models` (database order) for poses and ICP;
+        `energy_unit` the energy one sigma of depth misfit is worth beside the other cues'
+        (the silhouette cue's energy is in units of its fine residual, sigma_f per unit cost)."""
+        if db.depth is None:
+            raise ConfigError("the depth cue needs a database built with 'build-db --depth'")
+        self.db = db
+        self.depth: DepthViews = db.depth
+        self.settings = self.depth.settings
+        self.descriptor = self.settings.match_descriptor
+        self.kind = self.settings.distance
+        self.icp = icp
+        self.max_candidates = max_candidates
+        self.energy_unit = energy_unit
+        n_rows = len(db.view_object)
+        self.sig = self.depth.signatures[self.descriptor].astype(np.float64)
+        self.sig_row = self.depth.rows[self.descriptor]
+        self.has_depth = np.zeros(n_rows, bool)
+        self.has_depth[self.sig_row] = True
+        # One vector per row for the energy between predictions: the mean of its signatures.
+        counts = np.bincount(self.sig_row, minlength=n_rows)
+        pooled = np.zeros((n_rows, self.sig.shape[1]))
+        np.add.at(pooled, self.sig_row, self.sig)
+        self.pooled = pooled / np.maximum(counts, 1)[:, None]
+        self.sigma = self._sigma(lambda a, b: np.abs(a - b).sum(axis=-1) * np.sqrt(2.0), self.pooled)
+        # The planner compares predicted signatures for every pair and candidate view: in the
+        # leading principal components of the pooled signatures (L2 there), a few numbers each.
+        centred = self.pooled - self.pooled[self.has_depth].mean(axis=0)
+        _, _, Vt = np.linalg.svd(centred[self.has_depth], full_matrices=False)
+        self.energy_coords = (centred @ Vt[:ENERGY_COMPONENTS].T).astype(np.float32)
+        self.energy_sigma = self._sigma(lambda a, b: np.linalg.norm(a - b, axis=-1), self.energy_coords)
+        self.models = list(models) if models is not None else [None] * len(db.object_names)
+        self._samples: dict[int, SurfaceSamples] = {}
+        self.R_dbcam_obj = np.transpose(db.view_rotations(), (0, 2, 1))
+
+    def _sigma(self, dist, X: np.ndarray) -> float:
+        """Median over rows of `dist` to the nearest same-object view-sphere neighbour in X."""
+        db = self.db
+        nb = db.neighbours[db.view_index]  # (T, M) neighbouring viewpoints of each row's view
+        rows = np.where(nb >= 0, db.lookup[db.view_object[:, None], np.maximum(nb, 0)], -1)
+        ok = (rows >= 0) & self.has_depth[np.maximum(rows, 0)] & self.has_depth[:, None]
+        d = dist(X[:, None, :], X[np.maximum(rows, 0)])
+        nearest = np.where(ok, d, np.inf).min(axis=1)
+        finite = nearest[np.isfinite(nearest) & (nearest > 0)]
+        return float(np.median(finite)) if len(finite) else 1.0
+
+    # -- the cue interface ------------------------------------------------------------------
+    def observe(self, view: View) -> DepthEvidence:
+        """The view's cloud and its distance to every database row; an FdError when the depth is unusable."""
+        if view.depth is None:
+            raise FdError("no depth image")
+        cloud = cloud_from_depth(np.asarray(view.depth), view.camera, view.mask, self.settings.cloud)
+        sig = view_signatures(cloud, self.descriptor, self.settings.describe_params(cloud))
+        D = pairwise(self.kind, sig, self.sig).min(axis=0, keepdims=True)  # (1, signatures)
+        row_cost = grouped_min(D, self.sig_row, len(self.db.view_object))[0] / self.sigma
+        return DepthEvidence(cloud, sig, np.asarray(view.T_world_cam, float), row_cost)
+
+    def propose(self, view: View) -> Proposal:
+        """Candidates ranked by the class distance (5); the cloud and row distances as evidence."""
+        if view.depth is None:
+            return Proposal([], None, {"no_depth": True})
+        try:
+            evidence = self.observe(view)
+        except FdError as exc:
+            return Proposal([], None, {"depth_unusable": True, "depth_error": str(exc)})  # type: ignore[dict-item]
+        return Proposal(self.candidates(evidence), evidence, {})
+
+    def candidates(self, evidence: DepthEvidence) -> list[DepthCandidate]:
+        """Each object's best row, best objects first, with the pose that row implies."""
+        db = self.db
+        best_per_object = grouped_min(evidence.row_cost[None], db.view_object, len(db.object_names))[0]
+        order = [int(o) for o in np.argsort(best_per_object) if np.isfinite(best_per_object[o])]
+        out = []
+        for o in order[: self.max_candidates]:
+            rows = np.nonzero(db.view_object == o)[0]
+            row = int(rows[np.argmin(evidence.row_cost[rows])])
+            out.append(DepthCandidate(o, db.object_names[o], self.pose_from_row(evidence, row), row,
+                                      float(evidence.row_cost[row])))
+        return out
+
+    def pose_from_row(self, evidence: DepthEvidence, row: int) -> np.ndarray:
+        """T_cam_obj (own frame) a database row implies for the observed cloud: the row's view
+        turned onto the cloud's ray, the roll and centre that fit the mesh best."""
+        db = self.db
+        o, v = int(db.view_object[row]), int(db.view_index[row])
+        c_obs = evidence.cloud.points.mean(axis=0)
+        R_cam_lcam = rotation_between(np.array([0.0, 0.0, 1.0]), c_obs / np.linalg.norm(c_obs))
+        R_cands = R_cam_lcam @ rot_z(np.linspace(0, 2 * np.pi, ROLLS, endpoint=False)) @ self.R_dbcam_obj[v]
+        samples = self.samples(o)
+        if samples is None:  # no mesh: roll 0 and the centre one radius behind the cloud's centroid
+            centre = c_obs + c_obs / np.linalg.norm(c_obs) * float(db.manifest["objects"][o]["radius"]) * 0.5
+            return self._own(o, make_transform(R_cands[0], centre))
+        direction = db.directions[v]
+        visible = samples.points[samples.normals @ direction > 0]
+        m_vis = visible.mean(axis=0) if len(visible) else np.zeros(3)
+        best, best_rms = None, np.inf
+        for R in R_cands:
+            T = make_transform(R, c_obs - R @ m_vis)
+            rms, n = point_to_plane_rms(samples, _apply(invert_transform(T), evidence.cloud.points),
+                                        4 * evidence.cloud.leaf)
+            score = rms if n >= 0.5 * len(evidence.cloud) else np.inf
+            if score < best_rms or best is None:
+                best, best_rms = T, score
+        return self._own(o, best)
+
+    def _own(self, o: int, T_cam_centred: np.ndarray) -> np.ndarray:
+        centre = self.db.centres[o]
+        return T_cam_centred @ make_transform(np.eye(3), -centre)
+
+    def samples(self, o: int) -> SurfaceSamples | None:
+        """The ICP target of object o (None without its mesh), made once."""
+        if o not in self._samples:
+            m = self.models[o]
+            if m is None:
+                return None
+            count = self.icp.model_points if self.icp else IcpParams().model_points
+            self._samples[o] = SurfaceSamples.of(m.vertices, m.faces, count)
+        return self._samples[o]
+
+    def predicted_rows(self, hyps: Sequence[Hypothesis], directions_world: np.ndarray) -> np.ndarray:
+        """Database row each hypothesis predicts from each world viewing direction: (H, V)."""
+        R = np.stack([h.R_world_obj for h in hyps])
+        d_obj = np.einsum("hji,vj->hvi", R, directions_world)
+        view = np.argmax(d_obj @ self.db.directions.T, axis=2)
+        obj = np.array([h.object_index for h in hyps])
+        return self.db.lookup[obj[:, None], view]
+
+    def score(self, hypotheses: Sequence[Hypothesis], evidence: DepthEvidence) -> np.ndarray:
+        """Cost of one view for each hypothesis: the distance (6) to the database view it predicts
+        (or a neighbour of it, the view sphere being discrete), in sigmas."""
+        if not hypotheses:
+            return np.zeros(0)
+        db = self.db
+        cam = evidence.T_world_cam[:3, 3]
+        R = np.stack([h.R_world_obj for h in hypotheses])
+        to_cam = cam - np.stack([h.centre_world for h in hypotheses])
+        d_obj = np.einsum("hji,hj->hi", R, to_cam / np.linalg.norm(to_cam, axis=1)[:, None])
+        nearest = np.argmax(d_obj @ db.directions.T, axis=1)
+        obj = np.array([h.object_index for h in hypotheses])
+        views = np.concatenate([nearest[:, None], db.neighbours[nearest]], axis=1)
+        cand = np.where(views >= 0, db.lookup[obj[:, None], np.maximum(views, 0)], -1)
+        cost = np.where(cand >= 0, evidence.row_cost[np.maximum(cand, 0)], np.inf)
+        return cost.min(axis=1)
+
+    def pair_energy(self, hypotheses: Sequence[Hypothesis], directions_world: np.ndarray) -> np.ndarray:
+        """How far apart the depth signatures of each pair's predicted views are, in sigmas: (H, H, V)."""
+        rows = self.predicted_rows(hypotheses, directions_world)  # (H, V)
+        P = self.energy_coords[np.maximum(rows, 0)]  # (H, V, k)
+        sq = np.einsum("hvk,hvk->hv", P, P)
+        cross = np.einsum("hvk,gvk->hgv", P, P)
+        E = np.sqrt(np.maximum(sq[:, None, :] + sq[None, :, :] - 2.0 * cross, 0.0)) * (
+            self.energy_unit / self.energy_sigma)
+        missing = (rows < 0) | ~self.has_depth[np.maximum(rows, 0)]
+        E[missing[:, None, :] | missing[None, :, :]] = 0.0
+        return E.astype(np.float32)
+
+    def refine(self, model: ObjectModel, T_world_centred: np.ndarray,
+               evidence: Sequence[DepthEvidence]) -> tuple[np.ndarray, float, float] | None:
+        """Point-to-plane ICP of the mesh against every view's cloud; fits are RMS in metres."""
+        if self.icp is None or not evidence:
+            return None
+        samples = SurfaceSamples.of(model.vertices, model.faces, self.icp.model_points)
+        points = np.concatenate([e.points_world for e in evidence])
+        return icp_point_to_plane(samples, points, T_world_centred, self.icp)
+
+
+def _apply(T: np.ndarray, points: np.ndarray) -> np.ndarray:
+    return points @ T[:3, :3].T + T[:3, 3]
