@@ -23,13 +23,14 @@ from .arguments import (
     positive_float,
     positive_int,
 )
+from .depth.views import DepthSettings
 from .errors import ConfigError, FdError, ImageError
 from .geometry.camera import intrinsics_for_fov, load_camera_info
 from .geometry.viewsphere import view_sphere_for_count
-from .io.images import read_image
+from .io.images import read_depth, read_image
 from .objects.models import ObjectModel, OnMissing, load_mesh_model, load_objects_config, rebuild_models
 from .paths import cache_dir, default_config_path
-from .pipeline import ActiveParams, make_engine
+from .pipeline import ActiveParams, CueMode, SingleViewFusion, make_engine
 from .silhouette.contour import ContourResult
 from .silhouette.database import (
     BuildSettings,
@@ -107,7 +108,8 @@ def cmd_build_db(args: argparse.Namespace) -> int:
     sphere = view_sphere_for_count(views)
     settings = _settings_from(args, defaults)
     t0 = time.perf_counter()
-    db = build_database(models, sphere, settings, progress=not args.quiet, workers=args.workers)
+    depth = DepthSettings.from_mapping(defaults.get("depth"), "database.depth") if args.depth else None
+    db = build_database(models, sphere, settings, progress=not args.quiet, workers=args.workers, depth=depth)
     save_database(db, args.out)
     elapsed = time.perf_counter() - t0
     summary = {
@@ -117,6 +119,8 @@ def cmd_build_db(args: argparse.Namespace) -> int:
         "database_views": len(db.view_object),
         "K": db.K,
         "clusters": len(db.prototypes),
+        "depth": None if db.depth is None else {
+            d: int(len(s)) for d, s in db.depth.signatures.items()},
         "seconds": round(elapsed, 3),
         "seconds_per_object": round(elapsed / len(models), 3),
     }
@@ -137,22 +141,100 @@ def cmd_recognize(args: argparse.Namespace) -> int:
         consequence="ambiguous views that need it are ranked by descriptors only, without verification",
     ) if params.verify.enabled and not args.no_verify else None
     recognizer = SingleViewRecognizer(db, params, models)
+    depths = args.depth or []
+    if depths and len(depths) != len(args.images):
+        raise ConfigError(f"{len(depths)} --depth files for {len(args.images)} images: give one per image, in order")
+    cue = args.cue or (CueMode.FUSED if depths and db.depth is not None else CueMode.SILHOUETTE)
+    if cue != CueMode.SILHOUETTE and not depths:
+        raise ConfigError(f"--cue {cue} needs a --depth image per image")
+    if depths and db.depth is None:
+        raise ConfigError(f"{args.db} holds no depth signatures: rebuild it with 'build-db --depth' to use --depth")
+    if models is None and cue != CueMode.SILHOUETTE:
+        models = rebuild_models(db.manifest, OnMissing.WARN, consequence="poses from depth are not refined by ICP")
+    fusion = SingleViewFusion(db, cue, recognizer, models)
     failures = 0
-    for path in args.images:
+    for k, path in enumerate(args.images):
         t0 = time.perf_counter()
         try:
             image = read_image(path)
+            depth, depth_error = None, None
+            if depths:
+                try:
+                    depth = read_depth(depths[k])
+                    mismatch = camera.size_mismatch(depth.shape)
+                    if mismatch:
+                        raise ImageError(f"depth {depths[k]}: {mismatch}")
+                except ImageError as exc:
+                    depth, depth_error = None, str(exc)
             try:
-                out = recognizer.recognize(image, camera, args.distance).to_json()
+                out = fusion.recognize(image, camera, args.distance, depth)
             except ImageError as exc:
                 raise ImageError(f"{path}: {exc}") from None
+            if depths and depth is None:
+                # A bad depth image is this line's flag; the silhouette cue still answers.
+                out["depth"] = {"error": depth_error}
+                out["flags"] = {**out["flags"], "depth_unusable": True}
         except ImageError as exc:
             failures += 1
             # The same keys as every other line, so that a reader needs no special case.
             ms = {"total": round((time.perf_counter() - t0) * 1e3, 4)}
-            out = ViewResult([], ContourResult(None).flags(), False, ms, error=str(exc)).to_json()
+            out = {**ViewResult([], ContourResult(None).flags(), False, ms, error=str(exc)).to_json(),
+                   "cue": str(cue)}
         print(json.dumps({"image": str(path), **out}), flush=True)
     return 1 if failures else 0
+
+
+def cmd_describe(args: argparse.Namespace) -> int:
+    """One descriptor of paper B of a given cloud, as PCL would compute it (every point used)."""
+    from scipy.spatial import cKDTree
+
+    from .depth.cloud import OrientedCloud, estimate_normals
+    from .depth.descriptors import DescribeParams, Descriptor, describe
+    from .depth.vfh import CvfhParams
+    from .io.point_clouds import read_cloud
+
+    points, normals = read_cloud(args.cloud)
+    if len(points) < 2:
+        raise ConfigError(f"{args.cloud} has {len(points)} point(s); a descriptor needs at least 2")
+    viewpoint = np.asarray(args.viewpoint if args.viewpoint else (0.0, 0.0, 0.0), float)
+    tree = cKDTree(points)
+    # Radii default to multiples of the cloud's spacing (median nearest-neighbour distance),
+    # as a database view's radii are multiples of its voxel leaf.
+    spacing = float(np.median(tree.query(points, 2)[0][:, 1]))
+    defaults = DepthSettings().cloud
+    normal_radius = args.normal_radius or defaults.normal_radius * spacing
+    feature_radius = args.feature_radius or defaults.feature_radius * spacing
+    timer_n = time.perf_counter()
+    curvature = None
+    if normals is None or args.normal_radius:
+        normals, curvature = estimate_normals(points, normal_radius, viewpoint, tree)
+    normals_ms = (time.perf_counter() - timer_n) * 1e3
+    if curvature is None:
+        # Given normals: the curvature CVFH filters by still comes from the neighbourhoods.
+        _, curvature = estimate_normals(points, normal_radius, viewpoint, tree)
+    ok = np.isfinite(normals).all(axis=1)
+    cloud = OrientedCloud(points[ok], normals[ok], np.nan_to_num(curvature[ok], nan=1.0), spacing, viewpoint)
+    cvfh = CvfhParams(cluster_tolerance=3 * spacing, radius_normals=normal_radius)
+    params = DescribeParams(feature_radius, cvfh, tuple(viewpoint))
+    t0 = time.perf_counter()
+    hist = describe(cloud, Descriptor(args.descriptor), params)
+    ms = (time.perf_counter() - t0) * 1e3
+    doc = {
+        "descriptor": args.descriptor,
+        "points": int(len(cloud)),
+        "points_without_normal": int((~ok).sum()),
+        "normal_radius": normal_radius,
+        "feature_radius": feature_radius,
+        "viewpoint": viewpoint.tolist(),
+        "histograms": [[None if not np.isfinite(x) else float(x) for x in row] for row in hist],
+        "timings_ms": {"normals": round(normals_ms, 4), "descriptor": round(ms, 4)},
+    }
+    if args.json:
+        print(json.dumps(doc))
+    else:
+        print(f"{args.descriptor}: {len(cloud)} points, {len(hist)} histogram(s) of {hist.shape[1]} bins, "
+              f"{ms:.1f} ms (normals {normals_ms:.1f} ms)")
+    return 0
 
 
 def cmd_render_scenes(args: argparse.Namespace) -> int:
@@ -179,7 +261,14 @@ def cmd_render_scenes(args: argparse.Namespace) -> int:
         scene = renderer.render(model, T, rng, noise_sigma=args.noise)
         name = f"{i:04d}_{model.name}.png"
         cv2.imwrite(str(out / name), cv2.cvtColor(scene.image, cv2.COLOR_RGB2BGR))
-        truth.append({"image": name, "object": model.name, "T_cam_obj": scene.T_cam_obj.tolist()})
+        entry = {"image": name, "object": model.name, "T_cam_obj": scene.T_cam_obj.tolist()}
+        if args.depth:
+            depth = scene.depth.astype(np.float32)
+            if args.depth_noise > 0:
+                depth = np.where(depth > 0, depth + rng.normal(0.0, args.depth_noise, depth.shape), 0.0)
+            entry["depth"] = f"{i:04d}_{model.name}_depth.npy"
+            np.save(out / entry["depth"], depth.astype(np.float32))
+        truth.append(entry)
     (out / "ground_truth.json").write_text(json.dumps(truth, indent=1))
     print(json.dumps({"out": str(out), "images": len(truth), "camera_info": str(out / "camera_info.yaml")}))
     return 0
@@ -309,6 +398,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--workers", type=positive_int, default=os.cpu_count() or 1,
                    help="render processes (default: all cores)")
     b.add_argument("--quiet", action="store_true", help="no progress bar")
+    b.add_argument("--depth", action="store_true",
+                   help="also render a depth view of every viewpoint and store its surface-normal descriptors")
     b.set_defaults(func=cmd_build_db)
 
     r = sub.add_parser("recognize", help="recognise objects in images; prints one JSON line per image")
@@ -321,13 +412,31 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-clusters", action="store_true", help="match against the whole database")
     r.add_argument("--no-verify", action="store_true",
                    help="rank ambiguous views by descriptor cost only, without fitting the meshes (faster)")
+    r.add_argument("--depth", action="append", metavar="DEPTH",
+                   help="depth image of each image, in order: .npy float32 metres or 16-bit PNG millimetres")
+    r.add_argument("--cue", choices=[c.value for c in CueMode],
+                   help="what ranks the candidates (default: fused with --depth, else silhouette)")
     r.set_defaults(func=cmd_recognize)
+
+    de = sub.add_parser("describe", help="a surface-normal descriptor (PFH, FPFH, SHOT, VFH, CVFH) of a point cloud")
+    de.add_argument("cloud", metavar="CLOUD", help=".pcd, .ply or .npy (N x 3 float32 metres, camera frame)")
+    de.add_argument("--descriptor", required=True, choices=["pfh", "fpfh", "shot", "vfh", "cvfh"])
+    de.add_argument("--normal-radius", type=positive_float,
+                    help="estimate normals with this radius (metres; default: the file's normals, else 3 spacings)")
+    de.add_argument("--feature-radius", type=positive_float,
+                    help="descriptor radius, metres (default 5 x the median point spacing)")
+    de.add_argument("--viewpoint", type=float, nargs=3, metavar=("X", "Y", "Z"),
+                    help="sensor position the normals face and VFH's viewpoint (default 0 0 0)")
+    de.add_argument("--json", action="store_true", help="print the JSON document")
+    de.set_defaults(func=cmd_describe)
 
     s = sub.add_parser("render-scenes", help="render test images of objects in random poses, with ground truth")
     add_model_args(s)
     s.add_argument("--out", required=True, help="output folder")
     s.add_argument("--count", type=positive_int, default=20)
     s.add_argument("--seed", type=nonnegative_int, default=0)
+    s.add_argument("--depth", action="store_true", help="also write each view's depth (float32 metres, .npy)")
+    s.add_argument("--depth-noise", type=nonnegative_float, default=0.0, help="depth noise sigma, metres")
     s.add_argument("--width", type=positive_int, default=640)
     s.add_argument("--height", type=positive_int, default=480)
     s.add_argument("--hfov", type=positive_float, default=60.0, help="horizontal field of view, degrees")

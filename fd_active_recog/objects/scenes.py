@@ -21,6 +21,7 @@ class SceneImage:
     T_cam_obj: np.ndarray  # pose of the object's own frame in the optical frame
     T_cam_centred: np.ndarray  # pose of the centred model frame
     object: str
+    depth: np.ndarray | None = None  # (H, W) float32 metres along the optical axis, 0 where empty
 
 
 def random_pose(
@@ -68,4 +69,4 @@ class SceneRenderer:
             img += rng.normal(0.0, noise_sigma, img.shape).astype(np.float32)
         image = np.clip(img, 0, 255).astype(np.uint8)
         T_cam_obj = own_from_centred(T_cam_centred, model.centre)
-        return SceneImage(image, view.mask, T_cam_obj, T_cam_centred, model.name)
+        return SceneImage(image, view.mask, T_cam_obj, T_cam_centred, model.name, view.depth)
