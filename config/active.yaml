@@ -6,6 +6,7 @@ active:
   confidence_margin: 6.0      # stop when the best class leads the next by this much cost
   use_silhouette: true
   use_depth: true             # used when the database was built with --depth and views have depth
+  icp: true                   # point-to-plane ICP of the final pose on the depth views
   planner:
     tie_tolerance: 0.1        # energies within 10 % of the best: take the shortest move
     min_separation_deg: 5.0   # never revisit a viewpoint closer than this

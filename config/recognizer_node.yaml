@@ -18,9 +18,11 @@
     pair_tolerance: 0.001     # s between an image's stamp and its camera pose's stamp
     pair_window: 0.2          # s: an image with no pose of its stamp takes the pose interpolated between the
                               # poses around it, when both lie this close
-    refine_pose: true
+    refine_pose: true         # refine the final pose: silhouettes, then ICP on depth (meshes from the database)
     camera_pose_source: topic # topic (camera/pose) or tf (world_frame <- the image's frame_id; needs tf2_ros)
     object_frame: recognized_object  # TF frame of the recognised object, where tf2_ros is installed; "": none
     image_transport: raw      # raw (camera/image_raw) or compressed (camera/image_raw/compressed): one stream
-    rectified: false          # an image_rect stream: take camera_info's P as K, no distortion         # refine the final pose on the seen silhouettes (meshes from the database)
+    rectified: false          # an image_rect stream: take camera_info's P as K, no distortion
     reliable: false           # reliable sensor subscriptions (lossless from `bag play`; only reliable publishers match)
+    use_depth: true           # camera/depth/image_raw (registered: the image's size and stamp), when the database has depth
+    depth_timeout: 0.5        # s to wait for a view's depth image before going on without it

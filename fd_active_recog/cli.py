@@ -285,7 +285,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if args.offline:
         sim = argparse.Namespace(db=str(db_path), planner=args.planner, trials=args.count, seed=args.seed, json=True,
                                  params=None, max_views=None, objects=[args.object] if args.object else None,
-                                 noise=3.0)
+                                 noise=3.0, cue=None, depth_noise=0.001)
         return cmd_simulate(sim)
     from .ros.demo import run_demo
 
@@ -309,6 +309,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     params = ActiveParams.from_file(args.params)
     if args.max_views is not None:
         params = replace(params, max_views=args.max_views)
+    if args.cue:
+        params = replace(params, use_silhouette=args.cue != CueMode.DEPTH, use_depth=args.cue != CueMode.SILHOUETTE)
     if args.db:
         db = load_database(args.db)
     else:
@@ -322,13 +324,17 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             raise ConfigError(f"--objects not in the database: {unknown}")
         models = [m for m in models if m.name in args.objects]
     camera = intrinsics_for_fov(640, 480, 60.0)
+    if args.cue and args.cue != CueMode.SILHOUETTE and db.depth is None:
+        raise ConfigError(f"--cue {args.cue} needs a database built with 'build-db --depth'")
     engine = make_engine(db, params, planner=args.planner, seed=args.seed, models=all_models)
+    depth_noise = args.depth_noise if any(c.name == "depth" for c in engine.cues) else None
     starts = engine.sphere.directions[engine.reachability.mask(engine.sphere.directions)]
     if len(starts) == 0:
         raise ConfigError("no reachable viewpoint: check the reachability limits")
     outcomes = []
     for truth, start, rng in planned_episodes(models, starts, args.seed, args.trials):
-        vcam = VirtualCamera(truth, camera, params.reachability, rng, args.noise, engine.sphere.directions)
+        vcam = VirtualCamera(truth, camera, params.reachability, rng, args.noise, engine.sphere.directions,
+                             depth_noise)
         outcome = run_episode(engine, vcam, start, rng)
         outcomes.append(outcome)
         if args.json:
@@ -453,6 +459,10 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--max-views", type=positive_int, help="override the max_views stop rule")
     m.add_argument("--objects", nargs="+", help="only these objects of the database")
     m.add_argument("--noise", type=nonnegative_float, default=3.0, help="sensor noise sigma, grey levels")
+    m.add_argument("--cue", choices=[c.value for c in CueMode],
+                   help="cues of the episodes (default: both when the database holds depth, else silhouette)")
+    m.add_argument("--depth-noise", type=nonnegative_float, default=0.001,
+                   help="depth noise sigma of the virtual camera, metres (used by the depth cue)")
     m.set_defaults(func=cmd_simulate)
 
     bag = sub.add_parser("bag", help="record, play, inspect and recognise rosbag2 bags (MCAP or sqlite3)")

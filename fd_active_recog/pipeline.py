@@ -41,6 +41,7 @@ class ActiveParams(EpisodeParams):
     final_refine: bool = True  # refine the result's pose on the seen views (needs the meshes)
     use_silhouette: bool = True
     use_depth: bool = True  # when the database holds depth signatures and the views come with depth
+    icp: bool = True  # refine the result's pose by point-to-plane ICP on the depth views (with final_refine)
     refine: RefineParams = field(default_factory=RefineParams)
 
     @classmethod
@@ -80,7 +81,7 @@ def make_cues(db: Database, params: ActiveParams = ActiveParams(),
         cues.append(SilhouetteCue(db, params.recognizer, params.hypotheses,
                                   params.refine if params.final_refine else None))
     if params.use_depth and db.depth is not None:
-        cues.append(DepthCue(db, models, IcpParams() if params.final_refine else None,
+        cues.append(DepthCue(db, models, IcpParams() if params.final_refine and params.icp else None,
                              energy_unit=params.hypotheses.sigma_f))
     if not cues:
         raise ConfigError("no cue is on: set use_silhouette, or use_depth with a database built with --depth")

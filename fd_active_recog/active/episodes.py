@@ -7,9 +7,10 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from ..geometry.camera import CameraIntrinsics
-from ..geometry.frames import invert_transform, make_transform, own_from_centred, random_rotation
+from ..geometry.frames import centred_from_own, invert_transform, make_transform, own_from_centred, random_rotation
 from ..objects.models import ObjectModel
 from ..objects.render import render_model_silhouette, silhouette_iou
 from ..objects.scenes import SceneRenderer
@@ -49,8 +50,11 @@ class VirtualCamera:
     taken is returned with the image."""
 
     def __init__(self, truth: Truth, camera: CameraIntrinsics, reachability: Reachability, rng: np.random.Generator,
-                 noise_sigma: float = 3.0, directions: np.ndarray | None = None) -> None:
+                 noise_sigma: float = 3.0, directions: np.ndarray | None = None,
+                 depth_noise: float | None = None) -> None:
+        """`depth_noise` (metres, sigma) None: no depth images; 0: exact depth."""
         self.truth = truth
+        self.depth_noise = depth_noise
         self.camera = camera
         self.reachability = reachability
         self.rng = rng
@@ -64,10 +68,21 @@ class VirtualCamera:
 
     def capture(self, T_world_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(image, T_world_cam actually used)."""
+        image, _, T = self.capture_with_depth(T_world_cam)
+        return image, T
+
+    def capture_with_depth(self, T_world_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+        """(image, registered depth in metres or None, T_world_cam actually used)."""
         T = self.clamp(T_world_cam)
         T_cam_centred = invert_transform(T) @ self.truth.T_world_centred
         scene = self.renderer.render(self.truth.model, T_cam_centred, self.rng, self.noise_sigma)
-        return scene.image, T
+        depth = None
+        if self.depth_noise is not None and scene.depth is not None:
+            depth = scene.depth.astype(np.float32)
+            if self.depth_noise > 0:
+                depth = np.where(depth > 0, depth + self.rng.normal(0.0, self.depth_noise, depth.shape), 0.0)
+            depth = depth.astype(np.float32)
+        return scene.image, depth, T
 
 
 def random_truth(model: ObjectModel, rng: np.random.Generator) -> Truth:
@@ -115,6 +130,8 @@ class EpisodeOutcome:
     iou: float
     success: bool
     seconds: float
+    position_error_mm: float | None = None  # model centre, estimate against truth
+    add_s_mm: float | None = None  # mean distance of the true surface to the nearest estimated one
 
     def to_json(self) -> dict:
         """JSON-ready summary line."""
@@ -125,6 +142,9 @@ class EpisodeOutcome:
             "correct_object": self.correct_object,
             "held_out_iou": round(self.iou, 4),
             "success": self.success,
+            "position_error_mm": None if self.position_error_mm is None else round(self.position_error_mm, 3),
+            "add_s_mm": None if self.add_s_mm is None else round(self.add_s_mm, 3),
+            "refinement": self.result.refinement,
             "views": self.result.views,
             "stop_reason": self.result.stop_reason,
             "first_view": None if not steps else np.round(steps[0].T_world_cam, 6).tolist(),  # T_world_cam
@@ -142,16 +162,31 @@ def run_episode(engine: Engine, vcam: VirtualCamera, start_direction: np.ndarray
     truth = vcam.truth
     T = camera_pose(truth.T_world_centred[:3, 3], start_direction, engine.reachability.distance)
     while True:
-        image, T_taken = vcam.capture(T)
-        engine.observe(image, vcam.camera, T_taken)
+        image, depth, T_taken = vcam.capture_with_depth(T)
+        engine.observe(image, vcam.camera, T_taken, depth=depth)
         T = engine.next_view()
         if T is None:
             break
     result = engine.result()
     correct = result.object == truth.model.name
     iou = held_out_iou(truth, result.T_world_obj, vcam.camera, rng) if correct else 0.0
+    errors = pose_errors_mm(truth, result.T_world_obj) if correct else (None, None)
     return EpisodeOutcome(result, truth.model.name, correct, iou, correct and iou >= iou_threshold,
-                          time.perf_counter() - t0)
+                          time.perf_counter() - t0, *errors)
+
+
+def pose_errors_mm(truth: Truth, T_world_obj: np.ndarray) -> tuple[float, float]:
+    """(centre position error, ADD-S) in millimetres of an estimated pose of the true object:
+    ADD-S is the mean distance from each true surface point to the nearest estimated one, which
+    a symmetric object's equivalent poses do not inflate."""
+    m = truth.model
+    est_centred = centred_from_own(T_world_obj, m.centre)
+    position = float(np.linalg.norm(est_centred[:3, 3] - truth.T_world_centred[:3, 3]))
+    V = m.vertices[:: max(1, len(m.vertices) // 2000)]
+    true_pts = V @ truth.T_world_centred[:3, :3].T + truth.T_world_centred[:3, 3]
+    est_pts = V @ est_centred[:3, :3].T + est_centred[:3, 3]
+    add_s = float(cKDTree(est_pts).query(true_pts)[0].mean())
+    return position * 1e3, add_s * 1e3
 
 
 def summarise_episodes(outcomes: list[EpisodeOutcome], planner: str) -> dict:
@@ -179,5 +214,12 @@ def summarise_episodes(outcomes: list[EpisodeOutcome], planner: str) -> dict:
         "mean_step_ms": float(np.mean(step_ms)),
         "planning_share": float(np.sum(planning) / max(np.sum(step_ms), 1e-9)),
         "median_held_out_iou": float(np.median([o.iou for o in outcomes])),
+        "median_position_error_mm": _median([o.position_error_mm for o in outcomes]),
+        "median_add_s_mm": _median([o.add_s_mm for o in outcomes]),
         "stop_reasons": reasons,
     }
+
+
+def _median(values: list[float | None]) -> float | None:
+    known = [v for v in values if v is not None]
+    return float(np.median(known)) if known else None

@@ -116,7 +116,9 @@ class HypothesisTracker:
         cam = T_world_cam[:3, 3]
         for cue, seen in zip(self.cues, evidence, strict=True):
             estimates = cue.estimate(self.hypotheses, seen) if seen is not None and self.hypotheses else None
-            for h, (R, c) in zip(self.hypotheses, estimates or [], strict=True):
+            if estimates is None:  # the cue gives no pose of its own
+                continue
+            for h, (R, c) in zip(self.hypotheses, estimates, strict=True):
                 if (np.trace(h.R_world_obj.T @ R) - 1) / 2 > cos_limit and np.linalg.norm(c - h.centre_world) < 0.03:
                     h.fuse(R)
                     h.fuse_centre(c, (c - cam) / np.linalg.norm(c - cam), self.params.depth_sigma_ratio)

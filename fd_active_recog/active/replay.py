@@ -56,8 +56,9 @@ def recognize_bag(path: str | Path, engine: Engine, image_topic: str = "camera/i
     engine.reset()
     taken = []
     for frame in views:
-        engine.observe(frame.image, frame.camera, frame.T_world_cam)
-        taken.append({"stamp_ns": frame.stamp_ns, "camera_pose": {"matrix": frame.T_world_cam.tolist()}})
+        engine.observe(frame.image, frame.camera, frame.T_world_cam, depth=frame.depth)
+        taken.append({"stamp_ns": frame.stamp_ns, "camera_pose": {"matrix": frame.T_world_cam.tolist()},
+                      "depth": frame.depth is not None})
         if engine.done:
             break
     doc = result_document(engine.result(), taken, time.perf_counter() - t0,

@@ -16,16 +16,18 @@ import numpy as np
 
 from ..active.cue import Cue, Hypothesis, Proposal, View
 from ..errors import ConfigError, FdError
-from ..geometry.frames import invert_transform, make_transform, rot_z, rotation_between
+from ..geometry.frames import make_transform, rot_z, rotation_between
 from ..objects.models import ObjectModel
 from .cloud import OrientedCloud, cloud_from_depth
 from .descriptors import view_signatures
 from .distances import grouped_min, pairwise
-from .icp import IcpParams, SurfaceSamples, icp_point_to_plane, point_to_plane_rms
+from .icp import IcpParams, SurfaceSamples, icp_point_to_plane
 from .views import DepthViews
 
 ENERGY_COMPONENTS = 16
+ENERGY_DEAD_ZONE = 2.0  # sigmas
 ROLLS = 24  # in-plane rotations tried for a depth-only candidate (CVFH does not see the roll)
+ROLL_POINTS = 64  # cloud points the roll search uses
 
 
 @dataclass(frozen=True)
@@ -62,6 +64,7 @@ class DepthCue(Cue):
 
     def __init__(self, db, models: Sequence[ObjectModel | None] | None = None, icp: IcpParams | None = IcpParams(),
                  max_candidates: int = 8, energy_unit: float = 0.01) -> None:
+        # max_candidates 0: the cue scores the hypotheses other cues propose and proposes none.
         """`db` a Database with depth views; `models` (database order) for poses and ICP;
         `energy_unit` the energy one sigma of depth misfit is worth beside the other cues'
         (the silhouette cue's energy is in units of its fine residual, sigma_f per unit cost)."""
@@ -126,7 +129,7 @@ class DepthCue(Cue):
             evidence = self.observe(view)
         except FdError as exc:
             return Proposal([], None, {"depth_unusable": True, "depth_error": str(exc)})  # type: ignore[dict-item]
-        return Proposal(self.candidates(evidence), evidence, {})
+        return Proposal(self.candidates(evidence) if self.max_candidates else [], evidence, {})
 
     def candidates(self, evidence: DepthEvidence) -> list[DepthCandidate]:
         """Each object's best row, best objects first, with the pose that row implies."""
@@ -156,15 +159,22 @@ class DepthCue(Cue):
         direction = db.directions[v]
         visible = samples.points[samples.normals @ direction > 0]
         m_vis = visible.mean(axis=0) if len(visible) else np.zeros(3)
-        best, best_rms = None, np.inf
-        for R in R_cands:
-            T = make_transform(R, c_obs - R @ m_vis)
-            rms, n = point_to_plane_rms(samples, _apply(invert_transform(T), evidence.cloud.points),
-                                        4 * evidence.cloud.leaf)
-            score = rms if n >= 0.5 * len(evidence.cloud) else np.inf
-            if score < best_rms or best is None:
-                best, best_rms = T, score
-        return self._own(o, best)
+        # Every roll at once, on an even subset of the cloud: the roll only needs the outline of
+        # the fit, and the candidates of every object are searched on every view.
+        pts = evidence.cloud.points[:: max(1, len(evidence.cloud) // ROLL_POINTS)]
+        t = c_obs[None, :] - np.einsum("rij,j->ri", R_cands, m_vis)  # (rolls, 3) centres
+        q = np.einsum("rji,rnj->rni", R_cands, pts[None, :, :] - t[:, None, :])  # into the model frame
+        limit = 4 * evidence.cloud.leaf
+        d, j = samples.tree.query(q.reshape(-1, 3), distance_upper_bound=limit)
+        d, j = d.reshape(len(R_cands), -1), j.reshape(len(R_cands), -1)
+        ok = np.isfinite(d)
+        jj = np.where(ok, j, 0)
+        r = np.einsum("rnk,rnk->rn", q - samples.points[jj], samples.normals[jj])
+        n_ok = ok.sum(axis=1)
+        rms = np.sqrt(np.where(ok, r * r, 0.0).sum(axis=1) / np.maximum(n_ok, 1))
+        rms[n_ok < 0.5 * pts.shape[0]] = np.inf
+        k = int(np.argmin(rms))
+        return self._own(o, make_transform(R_cands[k], t[k]))
 
     def _own(self, o: int, T_cam_centred: np.ndarray) -> np.ndarray:
         centre = self.db.centres[o]
@@ -211,8 +221,11 @@ class DepthCue(Cue):
         P = self.energy_coords[np.maximum(rows, 0)]  # (H, V, k)
         sq = np.einsum("hvk,hvk->hv", P, P)
         cross = np.einsum("hvk,gvk->hgv", P, P)
-        E = np.sqrt(np.maximum(sq[:, None, :] + sq[None, :, :] - 2.0 * cross, 0.0)) * (
-            self.energy_unit / self.energy_sigma)
+        # Predictions closer than ENERGY_DEAD_ZONE sigmas are what one database step apart
+        # already looks like (equivalent poses of a symmetric object predict neighbouring rows):
+        # depth cannot tell them apart, and they must not keep the planner looking.
+        d = np.sqrt(np.maximum(sq[:, None, :] + sq[None, :, :] - 2.0 * cross, 0.0)) / self.energy_sigma
+        E = np.maximum(d - ENERGY_DEAD_ZONE, 0.0) * self.energy_unit
         missing = (rows < 0) | ~self.has_depth[np.maximum(rows, 0)]
         E[missing[:, None, :] | missing[None, :, :]] = 0.0
         return E.astype(np.float32)

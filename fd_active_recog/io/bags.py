@@ -194,6 +194,7 @@ class Frame:
     T_world_cam: np.ndarray
     camera: CameraIntrinsics
     still: bool = True  # the camera stood still when it was taken (see PoseHistory.still_at)
+    depth: np.ndarray | None = None  # registered depth with the image's stamp, float32 metres, when recorded
 
 
 def _match(topic: str, wanted: str) -> bool:
@@ -206,21 +207,34 @@ def read_frames(
     pose_topic: str = "camera/pose",
     info_topic: str = "camera/camera_info",
     skipped: list[str] | None = None,
+    depth_topic: str | None = "camera/depth/image_raw",
 ) -> tuple[list[Frame], list[tuple[int, np.ndarray]]]:
     """Frames (image + its camera pose, see PoseHistory + latest camera_info) in time order, and the (stamp,
     camera pose) of each view the recognizer used (from its `~/steps` records), if recorded.
 
     An image that cannot be decoded is left out (and described in `skipped`): one bad frame must
-    not cost the whole bag. A bag with no decodable image at all is a BagError.
+    not cost the whole bag. A bag with no decodable image at all is a BagError. A depth image
+    with an image's stamp (a registered depth camera stamps both alike) goes with that frame;
+    one that cannot be decoded is described in `skipped` and the frame goes without depth.
     """
     skipped = [] if skipped is None else skipped
-    from .messages import camera_info_to_intrinsics, compressed_to_array, image_to_array, pose_to_matrix, stamp_ns
+    from .messages import (
+        camera_info_to_intrinsics,
+        compressed_to_array,
+        depth_to_metres,
+        image_to_array,
+        pose_to_matrix,
+        stamp_ns,
+    )
 
     reader = open_bag(Path(path))
     store = typestore()
     try:
         conns = reader.connections
-        images = [c for c in conns if _match(c.topic, image_topic) or _match(c.topic, image_topic + "/compressed")]
+        depths = [c for c in conns if depth_topic and _match(c.topic, depth_topic)
+                  and c.msgtype == "sensor_msgs/msg/Image"]
+        images = [c for c in conns if c not in depths and (
+            _match(c.topic, image_topic) or _match(c.topic, image_topic + "/compressed"))]
         poses = [c for c in conns if _match(c.topic, pose_topic)]
         infos = [c for c in conns if _match(c.topic, info_topic)]
         steps = [c for c in conns if c.topic.endswith("recognizer/steps")]
@@ -234,8 +248,9 @@ def read_frames(
         pose_history = PoseHistory()
         info = None
         raw_images = []
+        raw_depths: dict[int, object] = {}
         used: list[tuple[int, np.ndarray]] = []
-        for conn, _t, data in reader.messages(connections=images + poses + infos + steps):
+        for conn, _t, data in reader.messages(connections=images + poses + infos + steps + depths):
             try:
                 msg = store.deserialize_cdr(data, conn.msgtype)
             except Exception as exc:  # rosbags raises several types for a damaged message
@@ -257,6 +272,8 @@ def read_frames(
                 doc = json.loads(msg.data)
                 if "stamp_ns" in doc:
                     used.append((int(doc["stamp_ns"]), np.asarray(doc["T_world_cam"], float)))
+            elif conn in depths:
+                raw_depths[stamp_ns(msg.header.stamp)] = msg
             else:
                 raw_images.append((stamp_ns(msg.header.stamp), conn.msgtype, msg, info))
         frames = []
@@ -271,7 +288,13 @@ def read_frames(
                 bad_images += 1
                 skipped.append(f"image at stamp {stamp}: {exc}")
                 continue
-            frames.append(Frame(stamp, pixels, T, info_at, pose_history.still_at(stamp)))
+            depth = None
+            if stamp in raw_depths:
+                try:
+                    depth = depth_to_metres(raw_depths[stamp])
+                except ImageError as exc:
+                    skipped.append(f"depth at stamp {stamp}: {exc}")
+            frames.append(Frame(stamp, pixels, T, info_at, pose_history.still_at(stamp), depth))
         if not frames and skipped:
             raise BagError(f"{path}: no usable image with a camera pose and camera_info among its {len(raw_images)} "
                            f"images ({bad_images} undecodable; {len(skipped)} problems, the first: {skipped[0]})")

@@ -78,6 +78,18 @@ def image_to_array(msg) -> np.ndarray:
     return out
 
 
+DEPTH_ENCODINGS = ("32FC1", "16UC1")  # REP 118: float metres, or unsigned millimetres
+
+
+def depth_to_metres(msg) -> np.ndarray:
+    """A depth Image as float32 metres, NaN for no return: 32FC1 (metres) or 16UC1 (millimetres)."""
+    if msg.encoding not in DEPTH_ENCODINGS:
+        raise ImageError(f"unsupported depth encoding {msg.encoding!r} (accepted: 32FC1 metres, 16UC1 millimetres)")
+    from .images import depth_in_metres
+
+    return depth_in_metres(image_to_array(msg), millimetres=msg.encoding == "16UC1")
+
+
 def compressed_to_array(msg) -> np.ndarray:
     """Pixels of a sensor_msgs/CompressedImage (JPEG or PNG), RGB or grey."""
     data = np.asarray(msg.data, np.uint8) if isinstance(msg.data, list) else np.frombuffer(msg.data, np.uint8)

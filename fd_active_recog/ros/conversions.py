@@ -15,6 +15,7 @@ from ..io.messages import (  # noqa: F401  (re-exported: the readers are ROS-fre
     ENCODINGS,
     camera_info_to_intrinsics,
     compressed_to_array,
+    depth_to_metres,
     image_to_array,
     pose_to_matrix,
     stamp_ns,

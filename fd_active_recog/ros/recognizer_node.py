@@ -42,6 +42,7 @@ from .conversions import (
     array_to_image,
     camera_info_to_intrinsics,
     compressed_to_array,
+    depth_to_metres,
     image_to_array,
     pose_stamped,
     pose_to_matrix,
@@ -110,6 +111,11 @@ PARAMETERS = {
     # publishers match.
     "reliable": Param(False, description="reliable sensor subscriptions (lossless from a reliable source; "
                                          "then only reliable publishers match)", read_only=True),
+    "use_depth": Param(True, description="subscribe to camera/depth/image_raw (registered to the image: same size "
+                                         "and stamp) and use it when the database holds depth signatures",
+                       read_only=True),
+    "depth_timeout": Param(0.5, non_negative, ">= 0 (seconds)",
+                           "s to wait for the depth image of a view's image before going on without it"),
 }
 
 
@@ -142,6 +148,11 @@ class RecognizerNode(Node):
         else:
             self.create_subscription(Image, "camera/image_raw", self._on_image, sensor_qos, callback_group=sensors)
         self.create_subscription(CameraInfo, "camera/camera_info", self._on_info, sensor_qos, callback_group=sensors)
+        self._depths: deque = deque(maxlen=60)  # (stamp, message) of registered depth images
+        self._depth_warned: set[str] = set()
+        if bool(self._param("use_depth")):
+            self.create_subscription(Image, "camera/depth/image_raw", self._on_depth, sensor_qos,
+                                     callback_group=sensors)
         # Camera poses from the topic (the default, and what bags hold) or from TF.
         self._tf_poses = None
         self._tf_pending: deque = deque(maxlen=60)  # (stamp msg, frame_id) of images TF could not place yet
@@ -195,6 +206,40 @@ class RecognizerNode(Node):
                 self._tf_pending.append((msg.header.stamp, msg.header.frame_id))
                 self._poses_from_tf()
             self._new_frame.notify_all()
+
+    def _on_depth(self, msg: Image) -> None:
+        with self._lock:
+            self._depths.append((stamp_ns(msg.header.stamp), msg))
+            self._new_frame.notify_all()
+
+    def _depth_for(self, stamp: int, camera) -> np.ndarray | None:
+        """The registered depth image of the image stamped `stamp` (metres, NaN for no return),
+        waiting up to `depth_timeout` for it; None, with one warning per kind of problem, when
+        there is none or it cannot be used: the view then goes on with the other cues."""
+        tolerance = round(float(self._param("pair_tolerance")) * 1e9)
+        deadline = time.monotonic() + float(self._param("depth_timeout"))
+        with self._lock:
+            while True:
+                match = next((m for s, m in reversed(self._depths) if abs(s - stamp) <= tolerance), None)
+                if match is not None or self._stopping.is_set() or time.monotonic() >= deadline:
+                    break
+                self._new_frame.wait(max(deadline - time.monotonic(), 0.0))
+        problem = None
+        depth = None
+        if match is None:
+            problem = "no depth image with the image's stamp on camera/depth/image_raw"
+        else:
+            try:
+                depth = depth_to_metres(match)
+                mismatch = camera.size_mismatch(depth.shape)
+                if mismatch:
+                    depth, problem = None, f"depth {mismatch} (it must be registered to the image)"
+            except FdError as exc:
+                problem = str(exc)
+        if problem and problem not in self._depth_warned:
+            self._depth_warned.add(problem)
+            self.get_logger().warn(f"{problem}: views go on without depth")
+        return depth
 
     def _poses_from_tf(self) -> None:
         """Camera poses from TF for the images that have none yet (called with the lock held)."""
@@ -362,6 +407,7 @@ class RecognizerNode(Node):
         engine = self._get_engine()
         engine.reset()
         world = str(self._param("world_frame"))
+        wants_depth = bool(self._param("use_depth")) and any(c.name == "depth" for c in engine.cues)
         stamp, img_msg, T, arrived = self._wait_for_view(time.monotonic_ns(), float(self._param("image_timeout")))
         views = []
         warned = False
@@ -376,8 +422,11 @@ class RecognizerNode(Node):
             mismatch = camera.size_mismatch(image.shape)
             if mismatch:
                 raise EpisodeError(mismatch)
-            step = engine.observe(image, camera, T)
+            depth = self._depth_for(stamp, camera) if wants_depth else None
+            step = engine.observe(image, camera, T, depth=depth)
             view = {"stamp_ns": stamp, "camera_pose": {"matrix": T.tolist()}}
+            if wants_depth:
+                view["depth"] = depth is not None
             views.append(view)
             nxt = engine.next_view()
             if nxt is None:

@@ -132,3 +132,19 @@ def test_describe_refuses_a_bad_cloud(capsys, tmp_path):
     (tmp_path / "c.xyz").write_text("1 2 3\n")
     assert main(["describe", "--descriptor", "vfh", str(tmp_path / "c.xyz")]) == 2
     assert "c.xyz" in capsys.readouterr().err
+
+
+def test_simulate_with_the_depth_cue_reports_pose_errors_and_icp(ws, capsys):
+    d, _ = ws
+    rc, lines = _run(capsys, "simulate", "--db", str(d / "db.npz"), "--trials", "2", "--seed", "1", "--json",
+                     "--cue", "fused")
+    assert rc == 0
+    episodes, summary = lines[:-1], lines[-1]
+    assert len(episodes) == 2
+    for e in episodes:
+        if e["correct_object"]:
+            assert e["position_error_mm"] is not None and e["add_s_mm"] is not None
+            assert e["refinement"]["depth"]["after"] <= e["refinement"]["depth"]["before"]
+    assert "median_add_s_mm" in summary
+    assert main(["simulate", "--db", str(d / "plain.npz"), "--trials", "1", "--cue", "depth"]) == 2
+    assert "build-db --depth" in capsys.readouterr().err

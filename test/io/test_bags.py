@@ -56,9 +56,10 @@ def info_msg(ns, cam):
 
 
 def synthetic_bag(path, storage="mcap", compressed=False, segment_seconds=60.0, frames=12, model=None,
-                  bad_frames=(), pose_offset_ns=0):
+                  bad_frames=(), pose_offset_ns=0, depth=False, bad_depth=()):
     """A bag of rendered frames at 10 Hz of a known object from two camera positions, each held for
-    half the frames (0.6 s by default: longer than the settle time)."""
+    half the frames (0.6 s by default: longer than the settle time); with `depth`, registered
+    32FC1 depth images too (`bad_depth`: frames whose depth has an unsupported encoding)."""
     from fd_active_recog.active.episodes import Truth, VirtualCamera
     from fd_active_recog.active.nbv import Reachability
 
@@ -68,12 +69,20 @@ def synthetic_bag(path, storage="mcap", compressed=False, segment_seconds=60.0, 
     w.add_topic(image_topic, "sensor_msgs/msg/CompressedImage" if compressed else "sensor_msgs/msg/Image")
     w.add_topic("camera/pose", "geometry_msgs/msg/PoseStamped")
     w.add_topic("camera/camera_info", "sensor_msgs/msg/CameraInfo")
-    vcam = VirtualCamera(Truth(model, np.eye(4)), cam, Reachability(), np.random.default_rng(0))
+    if depth:
+        w.add_topic("camera/depth/image_raw", "sensor_msgs/msg/Image")
+    vcam = VirtualCamera(Truth(model, np.eye(4)), cam, Reachability(), np.random.default_rng(0),
+                         depth_noise=0.0 if depth else None)
     t = 1_700_000_000_000_000_000
     for k in range(frames):
         d = np.array([0.5, 0.3, 0.8]) if k < frames // 2 else np.array([-0.4, 0.5, 0.75])
-        image, T = vcam.capture(camera_pose(np.zeros(3), d / np.linalg.norm(d), 0.45))
+        image, z, T = vcam.capture_with_depth(camera_pose(np.zeros(3), d / np.linalg.norm(d), 0.45))
         ns = t + k * 100_000_000
+        if depth:
+            w.write("camera/depth/image_raw", ns, serialise(
+                "sensor_msgs/msg/Image", header=header(ns), height=480, width=640,
+                encoding="64FC1" if k in bad_depth else "32FC1", is_bigendian=0, step=640 * 4,
+                data=np.frombuffer(z.astype(np.float32).tobytes(), np.uint8)))
         w.write("camera/camera_info", ns, info_msg(ns, cam))
         w.write("camera/pose", ns - pose_offset_ns, pose_msg(ns - pose_offset_ns, T))
         if compressed:
@@ -113,6 +122,21 @@ def test_offline_recognition_of_a_bag(tmp_path, bunny_db, storage, compressed):
     T = np.array(doc["object_pose"]["matrix"])
     assert rotation_angle_deg(T[:3, :3], np.eye(3)) < 10  # the truth is the identity pose
     assert len(doc["views"]) <= 2  # one view per still camera period
+
+
+def test_registered_depth_goes_with_its_frame_and_a_bad_one_is_skipped(tmp_path, bunny_db):
+    db, models = bunny_db
+    bunny = next(m for m in models if m.name == "bunny")
+    synthetic_bag(tmp_path / "b", model=bunny, depth=True, bad_depth=(4,))
+    skipped = []
+    frames, _ = read_frames(tmp_path / "b", skipped=skipped)
+    assert len(frames) == 12
+    assert [f.depth is None for f in frames] == [k == 4 for k in range(12)]
+    assert any("depth" in s and "64FC1" in s for s in skipped)
+    d = frames[0].depth
+    assert d.dtype == np.float32 and np.isnan(d).any() and np.nanmin(d) > 0.3  # NaN where nothing was hit
+    without, _ = read_frames(tmp_path / "b", depth_topic=None)
+    assert all(f.depth is None for f in without)
 
 
 @pytest.mark.parametrize("mode", ["FILE", "MESSAGE"])
