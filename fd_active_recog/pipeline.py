@@ -8,21 +8,21 @@ cue too.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
 
 import numpy as np
 
-from .active.cue import Cue, View
+from .active.cue import Cue, Hypothesis, View
 from .active.engine import Engine, EpisodeParams
-from .active.hypotheses import HypothesisParams, HypothesisTracker
+from .active.hypotheses import HypothesisParams
 from .active.nbv import PlannerKind, PlannerParams, Reachability
 from .config import params_from_mapping, read_param_block
 from .depth.cue import DepthCue
 from .depth.icp import IcpParams
 from .errors import ConfigError
-from .geometry.frames import make_transform, own_from_centred
+from .geometry.frames import centred_from_own, make_transform, own_from_centred
 from .objects.models import ObjectModel
 from .silhouette.cue import SilhouetteCue
 from .silhouette.database import Database
@@ -97,9 +97,17 @@ class CueMode(StrEnum):
 
 
 class SingleViewFusion:
-    """One view ranked by the cues that are on: each candidate (object + pose, from the
-    silhouette's recognition and the depth cue's class distance) scored by every cue on the
-    view, costs added (the engine's tracker over one view), the best pose refined by ICP."""
+    """One view ranked by the cues that are on (`recognize --cue`).
+
+    `fused`: the silhouette's candidates, each costing its silhouette misfit plus its depth cost
+    (the distance (6) to the database view its pose predicts, in the depth cue's sigmas). The
+    silhouette misfit is what the silhouette recognition ranked by: the overlap of the fitted
+    mesh, (1 - IoU) / VERIFIED_IOU_SIGMA, where it verified the view, else the fine residual in
+    units of sigma_f. `depth`: the candidates of both cues ranked by the depth cost alone.
+    Either way the best pose is then refined by point-to-plane ICP on the view's cloud.
+    """
+
+    VERIFIED_IOU_SIGMA = 0.01  # one point of overlap costs as much as one sigma of depth misfit
 
     def __init__(self, db: Database, mode: CueMode | str, recognizer: SingleViewRecognizer,
                  models: list[ObjectModel | None] | None = None,
@@ -110,8 +118,16 @@ class SingleViewFusion:
         self.db = db
         self.recognizer = recognizer
         self.costs = costs
-        self.silhouette = SilhouetteCue(db, recognizer.params, costs, refine=None)
         self.depth = DepthCue(db, models, energy_unit=costs.sigma_f) if db.depth is not None else None
+
+    def _hypothesis(self, c) -> Hypothesis:
+        T = centred_from_own(np.asarray(c.T_cam_obj, float), self.db.centres[c.object_index])
+        return Hypothesis(c.object_index, c.object, T[:3, :3], T[:3, 3])
+
+    def _silhouette_cost(self, c, verified: bool) -> float:
+        if verified and getattr(c, "iou", None) is not None:
+            return (1.0 - float(c.iou)) / self.VERIFIED_IOU_SIGMA
+        return float(c.cost) / self.costs.sigma_f
 
     def recognize(self, image: np.ndarray, camera, distance: float | None, depth: np.ndarray | None) -> dict:
         """The JSON line of one image: silhouette recognition's keys, ranked by the chosen cues,
@@ -123,36 +139,40 @@ class SingleViewFusion:
         t0 = time.perf_counter()
         view = View(image, camera, np.eye(4), distance, depth,
                     None if single.contour is None else single.contour.mask)
-        depth_prop = self.depth.propose(view)
-        sil_prop = self.silhouette.proposal_of(single, view)
+        # Fused, the silhouette's candidates carry the poses: depth only scores them.
+        depth_prop = self.depth.propose(view, with_candidates=self.mode is CueMode.DEPTH)
         out["flags"] = {**out["flags"], **{k: v for k, v in depth_prop.flags.items() if isinstance(v, bool)}}
         ev = depth_prop.evidence
         out["depth"] = {"error": depth_prop.flags.get("depth_error")} if ev is None else {
             "error": None, "points": len(ev.cloud), "leaf_mm": round(ev.cloud.leaf * 1e3, 3),
             "signatures": len(ev.signatures)}
-        use = [(self.silhouette, sil_prop.evidence)] if self.mode is CueMode.FUSED else []
-        use.append((self.depth, ev))
-        cues = [c for c, e in use]
-        evidence = [e for c, e in use]
-        if all(e is None for e in evidence):
+        if ev is None:  # no usable depth: the silhouette's answer stands
             out["timings_ms"] = {**out["timings_ms"], "depth": round((time.perf_counter() - t0) * 1e3, 4)}
             return out
-        tracker = HypothesisTracker(self.db, cues, replace(self.costs, prune_margin=np.inf))
-        tracker.add_view(np.eye(4), evidence, [*sil_prop.candidates, *depth_prop.candidates])
-        hyps = tracker.hypotheses
-        per_cue = {c.name: (c.score(hyps, e) if e is not None else np.full(len(hyps), np.nan)) for c, e in use}
+        sources = list(single.candidates)
+        if self.mode is CueMode.DEPTH:
+            sources += list(depth_prop.candidates)
+        hyps = [self._hypothesis(c) for c in sources]
+        depth_cost = self.depth.score(hyps, ev) if hyps else np.zeros(0)
+        if self.mode is CueMode.FUSED:
+            sil_cost = np.array([self._silhouette_cost(c, single.verified) for c in sources])
+            total = sil_cost + np.minimum(depth_cost, self.costs.max_view_cost)
+        else:
+            total = depth_cost
+        order = np.argsort(total, kind="stable")
         candidates = []
-        for i, h in enumerate(hyps):
-            T = h.T_world_obj(self.db.centres[h.object_index])
-            candidates.append({"object": h.object, "cost": round(h.cost, 6),
-                               "costs": {k: _finite(v[i]) for k, v in per_cue.items()},
+        for i in order:
+            T = hyps[i].T_world_obj(self.db.centres[hyps[i].object_index])
+            costs = {"depth": _finite(depth_cost[i])}
+            if self.mode is CueMode.FUSED:
+                costs = {"silhouette": _finite(sil_cost[i]), **costs}
+            candidates.append({"object": hyps[i].object, "cost": _finite(total[i]), "costs": costs,
                                "distance": float(np.linalg.norm(T[:3, 3])), "pose": {"matrix": T.tolist()}})
-        if candidates and ev is not None:
-            best = hyps[0]
+        if candidates:
+            best = hyps[order[0]]
             model = self.depth.models[best.object_index]
             if model is not None and self.depth.icp is not None:
-                T_c = make_transform(best.R_world_obj, best.centre_world)
-                fit = self.depth.refine(model, T_c, [ev])
+                fit = self.depth.refine(model, make_transform(best.R_world_obj, best.centre_world), [ev])
                 if fit is not None:
                     T_ref = own_from_centred(fit[0], self.db.centres[best.object_index])
                     candidates[0]["pose_before_icp"] = candidates[0]["pose"]

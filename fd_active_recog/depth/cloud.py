@@ -59,14 +59,17 @@ class Neighbourhoods:
     sq_distance: np.ndarray  # (E,) squared distances
 
     @classmethod
-    def of(cls, points: np.ndarray, radius: float, tree: cKDTree | None = None) -> Neighbourhoods:
-        """Every point's neighbours within `radius` (inclusive), itself included."""
+    def of(cls, points: np.ndarray, radius: float, tree: cKDTree | None = None,
+           by_distance: bool = True) -> Neighbourhoods:
+        """Every point's neighbours within `radius` (inclusive), itself included; `by_distance`
+        False leaves each list in the search's order (for sums, which do not care)."""
         tree = tree if tree is not None else cKDTree(points)
         pairs = tree.sparse_distance_matrix(tree, radius, output_type="ndarray")
         i, j, d = pairs["i"], pairs["j"], pairs["v"]
         # By point, then by distance (self first, at 0): one float key, d / radius < 1 being
         # a fraction of one point step; a stable sort keeps exact ties in the search's order.
-        order = np.argsort(i + d / (2.0 * radius) if radius > 0 else i, kind="stable")
+        key = i + d / (2.0 * radius) if by_distance and radius > 0 else i
+        order = np.argsort(key, kind="stable")
         i, j, d = i[order], j[order], d[order]
         start = np.searchsorted(i, np.arange(len(points) + 1))
         return cls(start, j.astype(np.int64), d * d)
@@ -82,8 +85,10 @@ class Neighbourhoods:
         return np.repeat(np.arange(len(self.start) - 1), self.counts)
 
 
-def back_project(depth: np.ndarray, camera: CameraIntrinsics, mask: np.ndarray | None = None) -> np.ndarray:
-    """Points (N, 3) in the optical frame of the valid depth pixels (finite, > 0) inside `mask`."""
+def back_project(depth: np.ndarray, camera: CameraIntrinsics, mask: np.ndarray | None = None,
+                 stride: int = 1) -> np.ndarray:
+    """Points (N, 3) in the optical frame of the valid depth pixels (finite, > 0) inside `mask`,
+    every `stride`-th row and column."""
     if depth.shape != (camera.height, camera.width):
         raise ImageError(
             f"depth image is {depth.shape[1]}x{depth.shape[0]} but the camera is {camera.width}x{camera.height}"
@@ -91,6 +96,10 @@ def back_project(depth: np.ndarray, camera: CameraIntrinsics, mask: np.ndarray |
     valid = np.isfinite(depth) & (depth > 0)
     if mask is not None:
         valid &= mask.astype(bool)
+    if stride > 1:
+        keep = np.zeros_like(valid)
+        keep[::stride, ::stride] = True
+        valid &= keep
     rows, cols = np.nonzero(valid)
     z = depth[rows, cols].astype(float)
     if camera.has_distortion:
@@ -124,12 +133,14 @@ def remove_outliers(points: np.ndarray, neighbours: int, std_mul: float) -> np.n
 
 
 def estimate_normals(
-    points: np.ndarray, radius: float, viewpoint: np.ndarray | None = None, tree: cKDTree | None = None
+    points: np.ndarray, radius: float, viewpoint: np.ndarray | None = None, tree: cKDTree | None = None,
+    neighbourhoods: Neighbourhoods | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Unit normals and curvature from each radius neighbourhood's covariance, turned to the
-    viewpoint (pcl::NormalEstimation); NaN where fewer than 3 neighbours."""
+    viewpoint (pcl::NormalEstimation); NaN where fewer than 3 neighbours. `neighbourhoods`, when
+    given, must be those of `radius`."""
     viewpoint = np.zeros(3) if viewpoint is None else np.asarray(viewpoint, float)
-    nb = Neighbourhoods.of(points, radius, tree)
+    nb = neighbourhoods or Neighbourhoods.of(points, radius, tree, by_distance=False)
     owner, n = nb.owner, nb.counts.astype(float)
     q = points[nb.index]
     mean = np.stack([np.bincount(owner, q[:, k], minlength=len(points)) for k in range(3)], axis=1) / n[:, None]
@@ -176,4 +187,16 @@ def cloud_from_depth(
     """The object's oriented cloud from a depth image (metres; NaN or 0 for no return)."""
     if depth.ndim != 2 or depth.dtype.kind != "f":
         raise ImageError(f"a depth image must be 2-D float metres, got {depth.dtype} with shape {depth.shape}")
-    return oriented_cloud(back_project(depth, camera, mask), settings)
+    return oriented_cloud(back_project(depth, camera, mask, pixel_stride(depth, camera, mask, settings)), settings)
+
+
+def pixel_stride(depth: np.ndarray, camera: CameraIntrinsics, mask: np.ndarray | None,
+                 settings: CloudSettings) -> int:
+    """Rows and columns to step so that a voxel leaf still holds about four samples across: the
+    voxel grid keeps one centroid per leaf, and a close camera gives dozens of pixels per leaf."""
+    coarse = back_project(depth, camera, mask, 4)
+    if len(coarse) < settings.min_points:
+        return 1
+    leaf = max(cloud_diameter(coarse) / settings.voxel_divisions, settings.min_leaf)
+    footprint = float(np.median(coarse[:, 2])) / camera.fx  # metres per pixel at the object
+    return max(1, int(leaf / (4.0 * footprint)))

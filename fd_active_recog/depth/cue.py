@@ -121,15 +121,18 @@ class DepthCue(Cue):
         row_cost = grouped_min(D, self.sig_row, len(self.db.view_object))[0] / self.sigma
         return DepthEvidence(cloud, sig, np.asarray(view.T_world_cam, float), row_cost)
 
-    def propose(self, view: View) -> Proposal:
-        """Candidates ranked by the class distance (5); the cloud and row distances as evidence."""
+    def propose(self, view: View, with_candidates: bool | None = None) -> Proposal:
+        """Candidates ranked by the class distance (5) (none when `with_candidates` is False, or
+        by default when the cue was made with max_candidates 0); the cloud and row distances as
+        evidence."""
         if view.depth is None:
             return Proposal([], None, {"no_depth": True})
         try:
             evidence = self.observe(view)
         except FdError as exc:
             return Proposal([], None, {"depth_unusable": True, "depth_error": str(exc)})  # type: ignore[dict-item]
-        return Proposal(self.candidates(evidence) if self.max_candidates else [], evidence, {})
+        wanted = self.max_candidates > 0 if with_candidates is None else with_candidates
+        return Proposal(self.candidates(evidence) if wanted else [], evidence, {})
 
     def candidates(self, evidence: DepthEvidence) -> list[DepthCandidate]:
         """Each object's best row, best objects first, with the pose that row implies."""
@@ -235,7 +238,9 @@ class DepthCue(Cue):
         """Point-to-plane ICP of the mesh against every view's cloud; fits are RMS in metres."""
         if self.icp is None or not evidence:
             return None
-        samples = SurfaceSamples.of(model.vertices, model.faces, self.icp.model_points)
+        index = self.db.object_names.index(model.name) if model.name in self.db.object_names else None
+        samples = self.samples(index) if index is not None and self.models[index] is model else None
+        samples = samples or SurfaceSamples.of(model.vertices, model.faces, self.icp.model_points)
         points = np.concatenate([e.points_world for e in evidence])
         return icp_point_to_plane(samples, points, T_world_centred, self.icp)
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 from enum import StrEnum
 
 import numpy as np
+from scipy.spatial.distance import cdist
 
 
 class Distance(StrEnum):
@@ -34,15 +35,14 @@ def _base(kind: Distance, P: np.ndarray, Q: np.ndarray) -> np.ndarray:
     if kind is Distance.HELLINGER:
         # Histograms are non-negative; sqrt of a mass-normalised histogram is the Bhattacharyya map.
         return _base(Distance.L2, np.sqrt(np.maximum(P, 0)), np.sqrt(np.maximum(Q, 0))) / np.sqrt(2.0)
+    if kind is Distance.L1:
+        return cdist(P, Q, "cityblock")  # a C loop: no (p, q, bins) intermediate
     out = np.empty((len(P), len(Q)))
     step = max(1, _CHUNK // max(1, Q.size))
     for s in range(0, len(P), step):
         diff = P[s:s + step, None, :] - Q[None, :, :]
-        if kind is Distance.L1:
-            out[s:s + step] = np.abs(diff).sum(axis=2)
-        else:
-            total = P[s:s + step, None, :] + Q[None, :, :]
-            out[s:s + step] = np.divide(diff * diff, total, out=np.zeros_like(diff), where=total > 0).sum(axis=2)
+        total = P[s:s + step, None, :] + Q[None, :, :]
+        out[s:s + step] = np.divide(diff * diff, total, out=np.zeros_like(diff), where=total > 0).sum(axis=2)
     return out
 
 

@@ -95,8 +95,10 @@ def smooth_regions(points: np.ndarray, curvature: np.ndarray, params: CvfhParams
     if len(smooth) < params.min_points:
         return smooth, []
     tree = cKDTree(smooth)
-    normals, _ = estimate_normals(smooth, params.radius_normals, viewpoint, tree)
-    nb = Neighbourhoods.of(smooth, params.cluster_tolerance, tree)
+    nb = Neighbourhoods.of(smooth, params.cluster_tolerance, tree, by_distance=False)
+    # PCL's defaults search both at three leaves: one neighbourhood serves both then.
+    same = params.radius_normals == params.cluster_tolerance
+    normals, _ = estimate_normals(smooth, params.radius_normals, viewpoint, tree, nb if same else None)
     a, b = nb.owner, nb.index
     with np.errstate(invalid="ignore"):
         close = np.arccos(np.einsum("ij,ij->i", normals[a], normals[b])) < params.eps_angle
