@@ -108,7 +108,14 @@ def cmd_build_db(args: argparse.Namespace) -> int:
     sphere = view_sphere_for_count(views)
     settings = _settings_from(args, defaults)
     t0 = time.perf_counter()
-    depth = DepthSettings.from_mapping(defaults.get("depth"), "database.depth") if args.depth else None
+    depth = None
+    if args.depth or args.depth_descriptors:
+        block = dict(defaults.get("depth") or {})
+        if args.depth_descriptors:
+            block["descriptors"] = args.depth_descriptors
+            if block.get("match_descriptor", "cvfh") not in args.depth_descriptors:
+                block["match_descriptor"] = args.depth_descriptors[0]
+        depth = DepthSettings.from_mapping(block, "database.depth")
     db = build_database(models, sphere, settings, progress=not args.quiet, workers=args.workers, depth=depth)
     save_database(db, args.out)
     elapsed = time.perf_counter() - t0
@@ -406,6 +413,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--quiet", action="store_true", help="no progress bar")
     b.add_argument("--depth", action="store_true",
                    help="also render a depth view of every viewpoint and store its surface-normal descriptors")
+    b.add_argument("--depth-descriptors", nargs="+", choices=["pfh", "fpfh", "shot", "vfh", "cvfh"],
+                   help="which descriptors --depth stores (default fpfh shot vfh cvfh; the cue matches by "
+                        "cvfh when stored, else by the first); implies --depth")
     b.set_defaults(func=cmd_build_db)
 
     r = sub.add_parser("recognize", help="recognise objects in images; prints one JSON line per image")

@@ -105,8 +105,10 @@ def smooth_regions(points: np.ndarray, curvature: np.ndarray, params: CvfhParams
     edge = close & (a != b)
     graph = sparse.csr_matrix((np.ones(int(edge.sum())), (a[edge], b[edge])), shape=(len(smooth),) * 2)
     _, labels = connected_components(graph, directed=False)
-    regions = [np.nonzero(labels == k)[0] for k in np.unique(labels)]
-    regions = [r for r in regions if len(r) >= params.min_points]
+    order = np.argsort(labels, kind="stable")  # each region's points in index order
+    sizes = np.bincount(labels)
+    starts = np.concatenate([[0], np.cumsum(sizes)])
+    regions = [order[starts[k]:starts[k + 1]] for k in np.nonzero(sizes >= params.min_points)[0]]
     regions.sort(key=lambda r: int(r[0]))
     return np.column_stack([smooth, normals]), regions
 

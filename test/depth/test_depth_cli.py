@@ -148,3 +148,13 @@ def test_simulate_with_the_depth_cue_reports_pose_errors_and_icp(ws, capsys):
     assert "median_add_s_mm" in summary
     assert main(["simulate", "--db", str(d / "plain.npz"), "--trials", "1", "--cue", "depth"]) == 2
     assert "build-db --depth" in capsys.readouterr().err
+
+
+def test_build_db_stores_the_descriptors_asked_for(ws, capsys, tmp_path):
+    d, _ = ws
+    rc, lines = _run(capsys, "build-db", "--depth-descriptors", "vfh", "--views", "42", "--quiet",
+                     "--out", str(tmp_path / "v.npz"), str(d / "brick.stl"))
+    assert rc == 0 and set(lines[0]["depth"]) == {"vfh"}
+    from fd_active_recog.silhouette.database import load_database
+
+    assert load_database(tmp_path / "v.npz").depth.settings.match_descriptor == "vfh"
