@@ -10,7 +10,14 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..geometry.camera import CameraIntrinsics
-from ..geometry.frames import centred_from_own, invert_transform, make_transform, own_from_centred, random_rotation
+from ..geometry.frames import (
+    centred_from_own,
+    invert_transform,
+    make_transform,
+    own_from_centred,
+    random_rotation,
+    rotation_angle_deg,
+)
 from ..objects.models import ObjectModel
 from ..objects.render import render_model_silhouette, silhouette_iou
 from ..objects.scenes import SceneRenderer
@@ -133,6 +140,18 @@ class EpisodeOutcome:
     position_error_mm: float | None = None  # model centre, estimate against truth
     add_s_mm: float | None = None  # mean distance of the true surface to the nearest estimated one
 
+    @property
+    def camera_path_m(self) -> float:
+        """Travel of the optical centre from view to view, metres (straight lines between views)."""
+        T = [s.T_world_cam for s in self.result.steps]
+        return float(sum(np.linalg.norm(b[:3, 3] - a[:3, 3]) for a, b in zip(T, T[1:], strict=False)))
+
+    @property
+    def camera_rotation_deg(self) -> float:
+        """Rotation of the camera from view to view, degrees."""
+        T = [s.T_world_cam for s in self.result.steps]
+        return float(sum(rotation_angle_deg(a[:3, :3], b[:3, :3]) for a, b in zip(T, T[1:], strict=False)))
+
     def to_json(self) -> dict:
         """JSON-ready summary line."""
         steps = self.result.steps
@@ -146,6 +165,8 @@ class EpisodeOutcome:
             "add_s_mm": None if self.add_s_mm is None else round(self.add_s_mm, 3),
             "refinement": self.result.refinement,
             "views": self.result.views,
+            "camera_path_m": round(self.camera_path_m, 4),
+            "camera_rotation_deg": round(self.camera_rotation_deg, 2),
             "stop_reason": self.result.stop_reason,
             "first_view": None if not steps else np.round(steps[0].T_world_cam, 6).tolist(),  # T_world_cam
             "planning_ms": [s.timings_ms.get("planning", 0.0) for s in steps],
@@ -205,6 +226,8 @@ def summarise_episodes(outcomes: list[EpisodeOutcome], planner: str) -> dict:
         "mean_views": float(views.mean()),
         "p95_views": float(np.percentile(views, 95)),
         "moves_mean": float((views - 1).mean()),
+        "camera_path_m_mean": float(np.mean([o.camera_path_m for o in outcomes])),
+        "camera_rotation_deg_mean": float(np.mean([o.camera_rotation_deg for o in outcomes])),
         "multi_view_share": float((views > 1).mean()),
         # Episodes whose first view left object or pose open (the rest only took a confirming view).
         "ambiguous_first_view_share": float(np.mean([

@@ -158,3 +158,11 @@ def test_build_db_stores_the_descriptors_asked_for(ws, capsys, tmp_path):
     from fd_active_recog.silhouette.database import load_database
 
     assert load_database(tmp_path / "v.npz").depth.settings.match_descriptor == "vfh"
+
+
+def test_simulate_reports_the_camera_path(ws, capsys):
+    d, _ = ws
+    rc, lines = _run(capsys, "simulate", "--db", str(d / "plain.npz"), "--trials", "2", "--seed", "3", "--json")
+    for e in lines[:-1]:
+        assert (e["camera_path_m"] > 0) == (e["views"] > 1) and e["camera_rotation_deg"] >= 0
+    assert lines[-1]["camera_path_m_mean"] == pytest.approx(np.mean([e["camera_path_m"] for e in lines[:-1]]), abs=1e-4)
