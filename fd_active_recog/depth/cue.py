@@ -2,9 +2,11 @@
 depth signatures, per-view hypothesis costs at the view each hypothesis predicts, the energy
 between predicted depth signatures, and point-to-plane ICP for the final pose.
 
-Costs are in units of `sigma`: the median distance (6) between a database view's signature and
-its nearest view-sphere neighbour of the same object, i.e. how much the signature changes over
-one step of the database's view sphere. A cost of 1 is a misfit of one such step.
+A view's cost for a database row has two parts, each in units of how much it changes over one
+step of the database's view sphere (the median, over rows, of the change to the nearest
+same-object neighbour): the distance (6) between the signatures, and the log ratio of the
+clouds' metric sizes, which the scale-invariant descriptors cannot see (a mug and a smaller
+mug). A cost of 1 is a misfit of one such step.
 """
 
 from __future__ import annotations
@@ -22,8 +24,9 @@ from .cloud import OrientedCloud, cloud_from_depth
 from .descriptors import view_signatures
 from .distances import grouped_min, pairwise
 from .icp import IcpParams, SurfaceSamples, icp_point_to_plane
-from .views import DepthViews
+from .views import DepthViews, cloud_size
 
+MIN_SIZE_SIGMA = 0.02  # a 2 % size difference is at the level of voxel and sensor noise
 ENERGY_COMPONENTS = 16
 ENERGY_DEAD_ZONE = 2.0  # sigmas
 ROLLS = 24  # in-plane rotations tried for a depth-only candidate (CVFH does not see the roll)
@@ -89,6 +92,9 @@ class DepthCue(Cue):
         np.add.at(pooled, self.sig_row, self.sig)
         self.pooled = pooled / np.maximum(counts, 1)[:, None]
         self.sigma = self._sigma(lambda a, b: np.abs(a - b).sum(axis=-1) * np.sqrt(2.0), self.pooled)
+        self.log_size = np.log(np.where(self.has_depth, self.depth.size, 1.0)).astype(np.float64)
+        self.size_sigma = max(self._sigma(lambda a, b: np.abs(a - b)[..., 0], self.log_size[:, None]),
+                              MIN_SIZE_SIGMA)
         # The planner compares predicted signatures for every pair and candidate view: in the
         # leading principal components of the pooled signatures (L2 there), a few numbers each.
         centred = self.pooled - self.pooled[self.has_depth].mean(axis=0)
@@ -119,6 +125,8 @@ class DepthCue(Cue):
         sig = view_signatures(cloud, self.descriptor, self.settings.describe_params(cloud))
         D = pairwise(self.kind, sig, self.sig).min(axis=0, keepdims=True)  # (1, signatures)
         row_cost = grouped_min(D, self.sig_row, len(self.db.view_object))[0] / self.sigma
+        size = np.log(cloud_size(cloud))
+        row_cost = row_cost + np.abs(size - self.log_size) / self.size_sigma
         return DepthEvidence(cloud, sig, np.asarray(view.T_world_cam, float), row_cost)
 
     def propose(self, view: View, with_candidates: bool | None = None) -> Proposal:
@@ -228,7 +236,9 @@ class DepthCue(Cue):
         # already looks like (equivalent poses of a symmetric object predict neighbouring rows):
         # depth cannot tell them apart, and they must not keep the planner looking.
         d = np.sqrt(np.maximum(sq[:, None, :] + sq[None, :, :] - 2.0 * cross, 0.0)) / self.energy_sigma
-        E = np.maximum(d - ENERGY_DEAD_ZONE, 0.0) * self.energy_unit
+        s = self.log_size[np.maximum(rows, 0)]  # (H, V)
+        size = np.abs(s[:, None] - s[None]) / self.size_sigma
+        E = (np.maximum(d - ENERGY_DEAD_ZONE, 0.0) + np.maximum(size - ENERGY_DEAD_ZONE, 0.0)) * self.energy_unit
         missing = (rows < 0) | ~self.has_depth[np.maximum(rows, 0)]
         E[missing[:, None, :] | missing[None, :, :]] = 0.0
         return E.astype(np.float32)

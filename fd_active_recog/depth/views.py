@@ -3,7 +3,9 @@
 Rows follow the silhouette database's rows (object x viewpoint), so that a hypothesis (object +
 view) reads its predicted depth signatures with the same row index. CVFH gives several
 signatures per view; every descriptor is stored as a flat (signatures, bins) array with the
-database row of each signature beside it.
+database row of each signature beside it. Each row also keeps the metric size of its cloud
+(`cloud_size`: RMS distance of the points from their centroid): the descriptors are
+scale-invariant by construction, and depth, unlike a silhouette, knows how large a thing is.
 """
 
 from __future__ import annotations
@@ -65,13 +67,21 @@ class DepthSettings:
                                    cloud=lambda d: params_from_mapping(CloudSettings, d, f"{where}.cloud"))
 
 
+def cloud_size(cloud: OrientedCloud) -> float:
+    """RMS distance of the cloud's points from their centroid, metres (does not depend on the
+    camera's distance, unlike anything measured in the image)."""
+    return float(np.sqrt(((cloud.points - cloud.points.mean(axis=0)) ** 2).sum(axis=1).mean()))
+
+
 def signatures_of(cloud: OrientedCloud, settings: DepthSettings) -> dict[str, np.ndarray]:
-    """Every stored descriptor's signatures of one view."""
+    """Every stored descriptor's signatures of one view, and its cloud's size under "size"."""
     params = settings.describe_params(cloud)
     from scipy.spatial import cKDTree
 
     tree = cKDTree(cloud.points)
-    return {d: view_signatures(cloud, d, params, tree).astype(np.float32) for d in settings.descriptors}
+    out = {d: view_signatures(cloud, d, params, tree).astype(np.float32) for d in settings.descriptors}
+    out["size"] = np.float32(cloud_size(cloud))
+    return out
 
 
 def object_depth_views(model: ObjectModel, R_obj_cam: np.ndarray, camera: CameraIntrinsics, distance: float,
@@ -94,6 +104,7 @@ class DepthViews:
     settings: DepthSettings
     signatures: dict[str, np.ndarray]  # descriptor -> (S, bins) float32
     rows: dict[str, np.ndarray]  # descriptor -> (S,) database row of each signature
+    size: np.ndarray  # (rows,) float32 metres, each row's cloud size; NaN where the row has no depth
 
     @classmethod
     def assemble(cls, per_row: list[dict[str, np.ndarray] | None], settings: DepthSettings) -> DepthViews:
@@ -105,7 +116,8 @@ class DepthViews:
             signatures[d] = np.concatenate([p for _, p in parts]) if parts else np.zeros((0, bins), np.float32)
             rows[d] = (np.concatenate([np.full(len(p), i, np.int64) for i, p in parts]) if parts
                        else np.zeros(0, np.int64))
-        return cls(settings, signatures, rows)
+        size = np.array([np.nan if s is None else float(s["size"]) for s in per_row], np.float32)
+        return cls(settings, signatures, rows, size)
 
     def reordered(self, order: np.ndarray) -> DepthViews:
         """The same signatures for database rows renumbered by `order` (new row k = old row order[k])."""
@@ -114,11 +126,11 @@ class DepthViews:
         rows = {d: new_of_old[r] for d, r in self.rows.items()}
         perm = {d: np.argsort(r, kind="stable") for d, r in rows.items()}
         return DepthViews(self.settings, {d: s[perm[d]] for d, s in self.signatures.items()},
-                          {d: rows[d][perm[d]] for d in rows})
+                          {d: rows[d][perm[d]] for d in rows}, self.size[order])
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The arrays a database file stores."""
-        out = {}
+        out = {"depth_size": self.size}
         for d in self.settings.descriptors:
             out[f"depth_{d}"] = self.signatures[d]
             out[f"depth_{d}_row"] = self.rows[d]
@@ -135,15 +147,12 @@ class DepthViews:
             if r.shape != (len(s),) or (len(r) and (r.min() < 0 or r.max() >= n_rows or (np.diff(r) < 0).any())):
                 raise ValueError(f"depth_{d}_row does not index the database's {n_rows} rows in order")
             signatures[d], rows[d] = s, r.astype(np.int64)
-        return cls(settings, signatures, rows)
+        size = arrays["depth_size"]
+        if size.shape != (n_rows,) or not ((size > 0) | np.isnan(size)).all():
+            raise ValueError(f"depth_size has shape {size.shape} or non-positive values (want {n_rows} sizes)")
+        return cls(settings, signatures, rows, size.astype(np.float32))
 
     @staticmethod
     def array_names(settings: DepthSettings) -> list[str]:
         """Names of the arrays a file must hold for these settings."""
-        return [n for d in settings.descriptors for n in (f"depth_{d}", f"depth_{d}_row")]
-
-    def row_slices(self, descriptor: str) -> np.ndarray:
-        """(rows + 1,) bounds: row k's signatures are [bounds[k], bounds[k + 1])."""
-        r = self.rows[descriptor]
-        n_rows = int(r.max()) + 1 if len(r) else 0
-        return np.searchsorted(r, np.arange(n_rows + 1))
+        return ["depth_size", *(n for d in settings.descriptors for n in (f"depth_{d}", f"depth_{d}_row"))]

@@ -135,3 +135,23 @@ def test_icp_recovers_a_perturbed_pose(depth_db):
     T1, before, after = icp_point_to_plane(samples, ev.points_world, T0, IcpParams(max_pair_distance=0.03))
     assert after < before
     assert np.linalg.norm(T1[:3, 3] - T[:3, 3]) < 0.5 * np.linalg.norm(T0[:3, 3] - T[:3, 3])
+
+
+def test_depth_tells_a_part_from_its_smaller_copy_which_no_silhouette_can(tmp_path):
+    big = trimesh.creation.box((0.12, 0.07, 0.04))
+    small = big.copy()
+    small.apply_scale(0.8)
+    models = [build_model("part", big, "part"), build_model("part_small", small, "part_small")]
+    # 162 views: at 42 a box's neighbouring views differ too much in visible size for the test.
+    db = build_database(models, view_sphere_for_count(162), progress=False, workers=2, depth=DEPTH)
+    cue = DepthCue(db, models)
+    from scipy.spatial.transform import Rotation
+
+    for seed in range(3):
+        R = Rotation.random(random_state=seed).as_matrix()
+        for o, model in enumerate(models):
+            # The smaller part nearer the camera makes the same silhouette as the larger one.
+            view, T = _view(model, R, distance=0.4 * (0.8 if o else 1.0))
+            ev = cue.observe(view)
+            cost = cue.score([Hypothesis(k, m.name, R, T[:3, 3]) for k, m in enumerate(models)], ev)
+            assert np.argmin(cost) == o and abs(cost[0] - cost[1]) > 1
