@@ -355,6 +355,73 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_classes(args: argparse.Namespace) -> int:
+    """Method C: build a class model from a shape prior, or recognise classes in images."""
+    from .classes import priors
+    from .classes.recognizer import ClassRecognizer, ClassResult, check_silhouette
+    from .classes.training import load_class_model, params_from, read_classes, train_class_model
+    from .config import read_yaml
+
+    if args.classes_command == "build":
+        prior = priors.family(args.prior)
+        gallery = read_classes(args.classes, prior.parameters, prior.validate)
+        doc = read_yaml(args.classes, ConfigError, "classes file")
+        overrides = {k: getattr(args, k) for k in ("poses", "cameras", "perturbations", "features", "trees",
+                                                   "depth", "seed") if getattr(args, k) is not None}
+        params = params_from({**(doc.get("training") or {}), **overrides})
+        out = Path(args.out)
+        if out.exists() and not (out / "manifest.json").is_file():
+            raise ConfigError(f"--out {out} exists and is not a class model: refusing to overwrite it")
+        model = train_class_model(args.prior, priors.FACTORIES_BY_NAME[args.prior], gallery, params,
+                                  workers=args.workers, progress=not args.quiet)
+        try:
+            model.save(out)
+        except OSError as exc:
+            raise ConfigError(f"cannot write {out}: {exc.strerror or exc} (any old model there is kept)") from None
+        print(json.dumps({"model": str(out), "prior": args.prior, "classes": [c.name for c in gallery],
+                          "poses": len(model.poses), "cameras": len(model.directions),
+                          "training_silhouettes": model.manifest["training_silhouettes"],
+                          "seconds": model.manifest["seconds"]}))
+        return 0
+    model = load_class_model(args.model)
+    camera = load_camera_info(args.camera_info)
+    recognizer = ClassRecognizer(model)
+    prior = priors.family(model.manifest["prior"]) if args.mesh_out else None
+    failures = 0
+    from .silhouette.contour import extract_contour
+
+    for path in args.images:
+        t0 = time.perf_counter()
+        try:
+            image = read_image(path)
+            mismatch = camera.size_mismatch(image.shape)
+            if mismatch:
+                raise ImageError(mismatch)
+            contour = extract_contour(image)
+            if not contour.usable:
+                raise ImageError("no object found in the image")
+            mask = np.zeros(image.shape[:2], np.uint8)
+            cv2.fillPoly(mask, [np.round(contour.polygon).astype(np.int32)], 1)
+            if contour.touches_border:
+                check_silhouette(mask)  # raises: a border-cut silhouette cannot be classified
+            result = recognizer.recognize_mask(mask)
+            out = result.to_json()
+            out["flags"] = contour.flags()
+            if prior is not None and result.best is not None:
+                Path(args.mesh_out).mkdir(parents=True, exist_ok=True)
+                motion, phase = model.poses[result.best[1]]
+                mesh = prior.mesh(result.shape, prior.pose(motion, phase))
+                target = Path(args.mesh_out) / f"{Path(path).stem}.ply"
+                mesh.export(target)
+                out["mesh"] = str(target)
+        except ImageError as exc:
+            failures += 1
+            out = ClassResult([], None, None, None, None,
+                              {"total": round((time.perf_counter() - t0) * 1e3, 4)}, error=f"{path}: {exc}").to_json()
+        print(json.dumps({"image": str(path), **out}), flush=True)
+    return 1 if failures else 0
+
+
 def cmd_bag(args: argparse.Namespace) -> int:
     """Bag sub-commands: info, record, play, recognize."""
     from .active.replay import recognize_bag
@@ -496,6 +563,27 @@ def build_parser() -> argparse.ArgumentParser:
     bn.add_argument("--pose-topic", default="camera/pose")
     bn.add_argument("--info-topic", default="camera/camera_info")
     bag.set_defaults(func=cmd_bag)
+
+    cl = sub.add_parser("classes", help="class recognition from one silhouette with 3D shape priors (method C)")
+    cl_sub = cl.add_subparsers(dest="classes_command", required=True)
+    cb = cl_sub.add_parser("build", help="synthesise silhouettes from a shape prior and grow the forests")
+    cb.add_argument("--prior", required=True, help="shape prior: human")
+    cb.add_argument("--classes", required=True, help="gallery YAML: classes: [{name, shape: {...}}, ...]")
+    cb.add_argument("--out", required=True, help="model folder to write")
+    for name, what in (("poses", "poses M"), ("cameras", "cameras K"), ("perturbations", "perturbations R"),
+                       ("features", "rectangle pairs D"), ("trees", "trees per forest"), ("depth", "tree depth")):
+        cb.add_argument(f"--{name}", type=positive_int,
+                        help=f"{what} (default: the YAML's training block, else built in)")
+    cb.add_argument("--seed", type=nonnegative_int)
+    cb.add_argument("--workers", type=positive_int, default=os.cpu_count() or 1,
+                    help="processes (default: all cores)")
+    cb.add_argument("--quiet", action="store_true", help="no progress bars")
+    cr = cl_sub.add_parser("recognize", help="rank the gallery's classes for each image; one JSON line per image")
+    cr.add_argument("images", nargs="+", metavar="IMAGE")
+    cr.add_argument("--model", required=True, help="model folder from 'classes build'")
+    cr.add_argument("--camera-info", required=True, help="ROS camera_info YAML of the camera")
+    cr.add_argument("--mesh-out", help="folder for each image's reconstruction (.ply)")
+    cl.set_defaults(func=cmd_classes)
 
     d = sub.add_parser("demo", help="one active-recognition episode: simulated arm + recognizer over ROS 2")
     d.add_argument("--config", help="objects YAML (default: the bundled config/objects.yaml)")

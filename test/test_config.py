@@ -58,6 +58,13 @@ def test_every_shipped_parameter_file_equals_the_defaults():
         block = yaml.safe_load((ROOT / "config" / name).read_text())["database"]
         assert settings_from(block) == BuildSettings() and config_views(block) == 320, name
         checked.add(name)
+    # The class gallery: its training block is the training defaults, and its classes read.
+    from fd_active_recog.classes.training import ClassTrainingParams, params_from, read_classes
+
+    gallery = ROOT / "config" / "human_classes.yaml"
+    assert params_from(yaml.safe_load(gallery.read_text())["training"]) == ClassTrainingParams()
+    assert len(read_classes(gallery, (), lambda shape: shape)) == 12
+    checked.add(gallery.name)
     for path in sorted((ROOT / "config").glob("*.yaml")):
         if path.name in checked:
             continue

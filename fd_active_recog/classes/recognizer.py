@@ -1,0 +1,131 @@
+"""Method C's inference (1)-(6): forest candidates, verified by oriented chamfer matching.
+
+The query silhouette is aligned as the training silhouettes were and described by the same
+rectangle pairs. F_S, F_A and F_C give distributions over the gallery classes, the poses and
+the cameras; their candidates are the labels of weight at least `min_weight` (at least the most
+likely one, at most `max_candidates` each). Every (class, pose, camera) combination is verified
+by the likelihood of the query under that combination's projected mesh silhouette, the paper's
+(5) L = exp(-OCM / (2 sigma^2)), with OCM the symmetric oriented chamfer cost (8 orientation
+channels, Shotton et al.'s truncated and normalised form, in [0, 1]) between the aligned
+silhouettes. The posterior of a class is proportional to
+P_S(class) * sum over its verified combinations of P_A(pose) P_C(camera) L; the best
+combination's mesh is the reconstruction.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ImageError
+from .chamfer import chamfer_likelihood, mask_chamfer
+from .features import align_silhouette, features, integral_images
+from .training import ClassModel
+
+
+@dataclass(frozen=True)
+class ClassRecognizerParams:
+    """Candidate selection and the verification's likelihood scale."""
+
+    min_weight: float = 0.05  # the paper's cut for forest candidates
+    max_candidates: int = 5  # per forest
+    chamfer_sigma: float = 0.1  # of the [0, 1] chamfer cost: 0.02 more cost is one e-fold less likelihood
+
+
+@dataclass
+class ClassResult:
+    """One query's answer."""
+
+    classes: list[dict]  # ranked: class, posterior
+    shape: dict[str, float] | None
+    pose: dict | None  # motion, phase
+    camera: dict | None  # azimuth_deg, elevation_deg of the best camera
+    best: tuple[int, int, int] | None  # (class, pose, camera) labels of the best combination
+    timings_ms: dict[str, float] = field(default_factory=dict)
+    combinations: int = 0  # (class, pose, camera) combinations verified
+    flags: dict[str, bool] = field(default_factory=dict)
+    error: str | None = None
+
+    def to_json(self) -> dict:
+        """JSON-ready mapping (one line of `classes recognize`)."""
+        return {"classes": self.classes, "shape": self.shape, "pose": self.pose, "camera": self.camera,
+                "combinations": self.combinations, "flags": self.flags, "error": self.error,
+                "timings_ms": self.timings_ms}
+
+
+def _candidates(p: np.ndarray, params: ClassRecognizerParams) -> np.ndarray:
+    order = np.argsort(-p, kind="stable")[: params.max_candidates]
+    keep = order[p[order] >= params.min_weight]
+    return keep if len(keep) else order[:1]
+
+
+def check_silhouette(mask: np.ndarray) -> np.ndarray:
+    """A binary silhouette fit for recognition; an ImageError for an empty or border-cut one."""
+    m = np.asarray(mask) != 0
+    if m.ndim != 2 or not m.any():
+        raise ImageError("the silhouette is empty (no object found)")
+    if m[0].any() or m[-1].any() or m[:, 0].any() or m[:, -1].any():
+        raise ImageError("the silhouette touches the image border: the object is cut off, its class cannot be told")
+    return m
+
+
+class ClassRecognizer:
+    """Recognises the class of one silhouette with a trained ClassModel."""
+
+    def __init__(self, model: ClassModel, params: ClassRecognizerParams = ClassRecognizerParams()) -> None:
+        self.model = model
+        self.params = params
+        self.gallery = model.classes
+        self.poses = model.poses
+
+    def probabilities(self, aligned: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """P_S, P_A, P_C of one aligned silhouette."""
+        X = features(integral_images(aligned[None].astype(np.float32), np.float32), self.model.pairs)
+        return (self.model.forest_shape.predict_proba(X)[0], self.model.forest_pose.predict_proba(X)[0],
+                self.model.forest_camera.predict_proba(X)[0])
+
+    def recognize_mask(self, mask: np.ndarray) -> ClassResult:
+        """Class posterior (6) of a binary silhouette, with the best shape, pose and camera."""
+        t0 = time.perf_counter()
+        m = check_silhouette(mask)
+        aligned = align_silhouette(m, self.model.size)
+        P_S, P_A, P_C = self.probabilities(aligned)
+        t1 = time.perf_counter()
+        cs, ca, cc = (_candidates(p, self.params) for p in (P_S, P_A, P_C))
+        query = aligned >= 0.5
+        score = np.zeros(len(self.gallery))
+        best, best_value = None, -1.0
+        for s in cs:
+            for a in ca:
+                for c in cc:
+                    template = self.model.templates[s, a, c] >= 128
+                    if not template.any():
+                        continue
+                    likelihood = float(chamfer_likelihood(mask_chamfer(query, template), self.params.chamfer_sigma))
+                    value = P_S[s] * P_A[a] * P_C[c] * likelihood
+                    score[s] += value
+                    if value > best_value:
+                        best, best_value = (int(s), int(a), int(c)), value
+        t2 = time.perf_counter()
+        total = score.sum()
+        posterior = score / total if total > 0 else P_S
+        order = np.argsort(-posterior, kind="stable")
+        classes = [{"class": self.gallery[i].name, "posterior": round(float(posterior[i]), 6)}
+                   for i in order if posterior[i] > 0]
+        if best is None:
+            best = (int(order[0]), int(np.argmax(P_A)), int(np.argmax(P_C)))
+        d = self.model.directions[best[2]]
+        motion, phase = self.poses[best[1]]
+        return ClassResult(
+            classes,
+            dict(self.gallery[best[0]].shape),
+            {"motion": motion, "phase": round(phase, 4)},
+            {"azimuth_deg": round(float(np.degrees(np.arctan2(d[1], d[0]))), 2),
+             "elevation_deg": round(float(np.degrees(np.arcsin(np.clip(d[2], -1, 1)))), 2)},
+            best,
+            {"forests": round((t1 - t0) * 1e3, 3), "verification": round((t2 - t1) * 1e3, 3),
+             "total": round((t2 - t0) * 1e3, 3)},
+            int(len(cs) * len(ca) * len(cc)),
+        )

@@ -1,0 +1,122 @@
+"""Method C end to end on a small human gallery: training, the model file, recognition, the CLI."""
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("fd_active_recog.classes.human")
+from fd_active_recog.classes.assets import makehuman_data_dir  # noqa: E402
+
+try:
+    makehuman_data_dir()
+except Exception:  # noqa: BLE001 - the assets are an install-time download
+    pytest.skip("the MakeHuman assets (anny wheel) are not installed", allow_module_level=True)
+
+from fd_active_recog.classes.priors import human_family  # noqa: E402
+from fd_active_recog.classes.recognizer import ClassRecognizer  # noqa: E402
+from fd_active_recog.classes.training import (  # noqa: E402
+    ClassTrainingParams,
+    GalleryClass,
+    load_class_model,
+    render_aligned,
+    train_class_model,
+)
+from fd_active_recog.cli import main  # noqa: E402
+from fd_active_recog.errors import ConfigError, ImageError  # noqa: E402
+
+SMALL = ClassTrainingParams(poses=6, cameras=8, perturbations=8, features=400, trees=6, depth=14)
+GALLERY = {"thin_tall": {"weight": 0.05, "height": 0.95}, "heavy_short": {"weight": 0.98, "height": 0.1},
+           "child": {"age": 0.1}}
+
+
+@pytest.fixture(scope="module")
+def model_dir(tmp_path_factory):
+    fam = human_family()
+    gallery = [GalleryClass(n, fam.validate(s)) for n, s in GALLERY.items()]
+    model = train_class_model("human", human_family, gallery, SMALL, workers=2, progress=False)
+    d = tmp_path_factory.mktemp("classes") / "model"
+    model.save(d)
+    return d
+
+
+def test_a_saved_model_reads_back_whole(model_dir):
+    m = load_class_model(model_dir)
+    assert [c.name for c in m.classes] == list(GALLERY)
+    assert m.templates.shape == (3, 6, 8, 64, 64)
+    assert m.forest_shape.n_classes == 3 and m.forest_pose.n_classes == 6 and m.forest_camera.n_classes == 8
+
+
+def test_unseen_poses_and_cameras_are_classified(model_dir):
+    m = load_class_model(model_dir)
+    rec = ClassRecognizer(m)
+    fam = human_family()
+    rng = np.random.default_rng(7)
+    right = 0
+    for k in range(12):
+        name = list(GALLERY)[k % 3]
+        motion = "walk" if k % 2 else "jumping_jack"
+        mesh = fam.mesh(fam.validate(GALLERY[name]), fam.pose(motion, float(rng.uniform(0, 1))))
+        az, el = rng.uniform(0, 2 * np.pi), np.radians(rng.uniform(-10, 30))
+        d = np.array([[np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)]])
+        aligned = render_aligned(np.asarray(mesh.vertices), np.asarray(mesh.faces), d, 120)[0]
+        mask = np.pad(aligned >= 128, 10)
+        result = rec.recognize_mask(mask)
+        right += result.classes[0]["class"] == name
+        assert abs(sum(c["posterior"] for c in result.classes) - 1) < 1e-6
+    assert right >= 9  # three well separated phenotypes
+
+
+def test_bad_silhouettes_and_model_files_are_clear_errors(model_dir, tmp_path):
+    rec = ClassRecognizer(load_class_model(model_dir))
+    with pytest.raises(ImageError, match="empty"):
+        rec.recognize_mask(np.zeros((50, 50), bool))
+    cut = np.zeros((50, 50), bool)
+    cut[10:50, 20:30] = True
+    with pytest.raises(ImageError, match="border"):
+        rec.recognize_mask(cut)
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "manifest.json").write_text(json.dumps({"format": "fd_active_recog.classes.model", "format_version": 99}))
+    with pytest.raises(ConfigError, match="version 99"):
+        load_class_model(bad)
+    with pytest.raises(ConfigError, match="not a class model"):
+        load_class_model(tmp_path)
+
+
+def test_the_classes_yaml_is_checked(tmp_path, capsys):
+    (tmp_path / "c.yaml").write_text(
+        "classes:\n  - {name: a, shape: {gender: 0.2}}\n  - {name: b, shape: {wingspan: 1}}\n")
+    assert main(["classes", "build", "--prior", "human", "--classes", str(tmp_path / "c.yaml"),
+                 "--out", str(tmp_path / "m")]) == 2
+    err = capsys.readouterr().err
+    assert "'b'" in err and "wingspan" in err
+    assert not (tmp_path / "m").exists()
+
+
+def test_classes_recognize_prints_one_line_per_image(model_dir, tmp_path, capsys):
+    import cv2
+
+    from fd_active_recog.geometry.camera import intrinsics_for_fov
+
+    cam = intrinsics_for_fov(200, 200, 50)
+    cam.save_yaml(tmp_path / "cam.yaml")
+    fam = human_family()
+    mesh = fam.mesh(fam.validate(GALLERY["child"]), fam.pose("walk", 0.3))
+    aligned = render_aligned(np.asarray(mesh.vertices), np.asarray(mesh.faces), np.array([[0.0, -1.0, 0.1]]), 160)[0]
+    img = np.full((200, 200, 3), 40, np.uint8)
+    img[20:180, 20:180][aligned >= 128] = (220, 200, 170)
+    cv2.imwrite(str(tmp_path / "q.png"), img)
+    blank = np.full((200, 200, 3), 40, np.uint8)
+    cv2.imwrite(str(tmp_path / "empty.png"), blank)
+    capsys.readouterr()
+    rc = main(["classes", "recognize", "--model", str(model_dir), "--camera-info", str(tmp_path / "cam.yaml"),
+               "--mesh-out", str(tmp_path / "meshes"), str(tmp_path / "q.png"), str(tmp_path / "empty.png")])
+    lines = [json.loads(s) for s in capsys.readouterr().out.splitlines()]
+    assert rc == 1 and len(lines) == 2  # the empty image is a failure line, the other an answer
+    # Accuracy is the test above's; here the line's shape: a ranking of gallery classes that sums to 1.
+    assert lines[0]["error"] is None and {c["class"] for c in lines[0]["classes"]} <= set(GALLERY)
+    assert abs(sum(c["posterior"] for c in lines[0]["classes"]) - 1) < 1e-5
+    assert set(lines[0]["pose"]) == {"motion", "phase"} and lines[0]["shape"] is not None
+    assert (tmp_path / "meshes" / "q.ply").is_file()
+    assert lines[1]["error"] and "no object" in lines[1]["error"] and lines[1]["classes"] == []
