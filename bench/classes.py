@@ -1,0 +1,167 @@
+"""Method C on a human phenotype gallery, side by side with the paper's 2D baselines.
+
+Trains (or reuses from the cache) a class model of config/human_classes.yaml, then classifies
+queries of a random class in a random walk or jumping-jack phase (not the training phases) from
+a random camera, with: the 3D-prior method (forests + chamfer verification); the shape forest
+F_S alone (a single random forest on shape labels) and a Gini-criterion forest on the same data;
+oriented chamfer matching against the gallery's canonical silhouettes; histograms of shape
+context (codebook of 100, chi-squared) and of inner-distance shape context, against the same
+gallery. Prints top-1 per method and time per query.
+
+    .venv/bin/python bench/classes.py [--queries 120] [--seed 5] [--poses 20 --cameras 20 ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from common import ROOT
+
+from fd_active_recog.classes.chamfer import mask_chamfer
+from fd_active_recog.classes.features import align_silhouette, features, integral_images
+from fd_active_recog.classes.forest import ForestParams, RandomForest
+from fd_active_recog.classes.priors import human_family
+from fd_active_recog.classes.recognizer import ClassRecognizer
+from fd_active_recog.classes.shape_context import (
+    Codebook,
+    chi2_distance,
+    contour_points,
+    inner_distance_shape_contexts,
+    shape_contexts,
+)
+from fd_active_recog.classes.training import (
+    ClassTrainingParams,
+    load_class_model,
+    params_from,
+    read_classes,
+    render_aligned,
+    train_class_model,
+)
+from fd_active_recog.config import read_yaml
+from fd_active_recog.errors import ConfigError
+from fd_active_recog.paths import cache_dir
+
+GALLERY = ROOT / "config" / "human_classes.yaml"
+SIZE = 120  # query render size before alignment
+
+
+def model_for(params: ClassTrainingParams):
+    """The cached model of the gallery for these training parameters, trained when missing."""
+    fam = human_family()
+    gallery = read_classes(GALLERY, fam.parameters, fam.validate)
+    key = "_".join(str(v) for v in (params.poses, params.cameras, params.perturbations, params.features,
+                                     params.trees, params.depth, params.seed))
+    path = cache_dir() / "bench" / f"human_classes_{key}"
+    try:
+        return load_class_model(path), None
+    except ConfigError:
+        pass
+    t0 = time.perf_counter()
+    model = train_class_model("human", human_family, gallery, params, progress=False)
+    model.save(path)
+    return model, time.perf_counter() - t0
+
+
+def queries(model, count: int, seed: int):
+    """(class index, mask) of random phenotype, motion phase and camera."""
+    fam = human_family()
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(count):
+        s = int(rng.integers(len(model.classes)))
+        motion = "walk" if rng.random() < 0.5 else "jumping_jack"
+        mesh = fam.mesh(model.classes[s].shape, fam.pose(motion, float(rng.uniform(0, 1))))
+        az, el = rng.uniform(0, 2 * np.pi), np.radians(rng.uniform(-15, 35))
+        d = np.array([[np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)]])
+        aligned = render_aligned(np.asarray(mesh.vertices), np.asarray(mesh.faces), d, SIZE)[0]
+        out.append((s, np.pad(aligned >= 128, 8)))
+    return out
+
+
+def gallery_silhouettes(model) -> list[np.ndarray]:
+    """One canonical silhouette per class: the rest pose seen from the front."""
+    fam = human_family()
+    front = np.array([[0.0, -1.0, 0.0]])
+    out = []
+    for c in model.classes:
+        mesh = fam.mesh(c.shape, None)
+        out.append(render_aligned(np.asarray(mesh.vertices), np.asarray(mesh.faces), front, SIZE)[0] >= 128)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--queries", type=int, default=120)
+    ap.add_argument("--seed", type=int, default=5)
+    for name in ("poses", "cameras", "perturbations", "features", "trees", "depth"):
+        ap.add_argument(f"--{name}", type=int)
+    args = ap.parse_args()
+    doc = read_yaml(GALLERY, ConfigError, "classes file")
+    over = {k: getattr(args, k) for k in ("poses", "cameras", "perturbations", "features", "trees", "depth")
+            if getattr(args, k) is not None}
+    params = params_from({**doc["training"], **over})
+    model, train_s = model_for(params)
+    n_train = model.manifest["training_silhouettes"]
+    print(f"gallery: {len(model.classes)} classes; {len(model.poses)} poses x {len(model.directions)} cameras; "
+          f"{n_train} training silhouettes; "
+          + (f"trained in {train_s:.1f} s" if train_s else f"model from the cache ({model.manifest['seconds']} s)"))
+    qs = queries(model, args.queries, args.seed)
+    truth = np.array([s for s, _ in qs])
+    rec = ClassRecognizer(model)
+    results: dict[str, tuple[np.ndarray, list[float]]] = {}
+
+    def run(name, fn):
+        preds, ms = [], []
+        for _, mask in qs:
+            t0 = time.perf_counter()
+            preds.append(fn(mask))
+            ms.append((time.perf_counter() - t0) * 1e3)
+        results[name] = (np.array(preds), ms)
+
+    run("3D prior: forests + chamfer verification (method C)", lambda m: [c.name for c in model.classes].index(
+        rec.recognize_mask(m).classes[0]["class"]))
+    run("shape forest F_S alone (similarity-aware)", lambda m: int(np.argmax(
+        rec.probabilities(align_silhouette(m, model.size))[0])))
+    # A Gini forest on the same synthetic set, as the single-forest baseline.
+    imgs = model.templates.reshape(-1, model.size, model.size).astype(np.float32) / 255.0
+    X = features(integral_images(imgs, np.float32), model.pairs)
+    y = np.indices(model.templates.shape[:3]).reshape(3, -1)[0]
+    t0 = time.perf_counter()
+    gini = RandomForest.fit(X, y, ForestParams(n_trees=params.trees, max_depth=params.depth, seed=params.seed),
+                            n_classes=len(model.classes))
+    print(f"Gini forest trained in {time.perf_counter() - t0:.1f} s")
+    run("single forest, Gini (baseline)", lambda m: int(np.argmax(gini.predict_proba(features(
+        integral_images(align_silhouette(m, model.size)[None], np.float32), model.pairs))[0])))
+    gallery = [align_silhouette(g, model.size) >= 0.5 for g in gallery_silhouettes(model)]
+    run("oriented chamfer to the gallery (baseline)", lambda m: int(np.argmin(
+        [mask_chamfer(align_silhouette(m, model.size) >= 0.5, g) for g in gallery])))
+    # Shape-context codebooks from the training silhouettes (a sample) and the gallery.
+    rng = np.random.default_rng(0)
+    sample = imgs[rng.choice(len(imgs), size=min(300, len(imgs)), replace=False)] >= 0.5
+    sc_train = np.concatenate([shape_contexts(contour_points(s, 100)) for s in sample])
+    book = Codebook.fit(sc_train, k=100, seed=0)
+    g_hist = [book.histogram(shape_contexts(contour_points(g, 100))) for g in gallery]
+    run("histogram of shape context, k=100, chi2 (baseline)", lambda m: int(np.argmin(
+        [chi2_distance(book.histogram(shape_contexts(contour_points(align_silhouette(m, model.size) >= 0.5, 100))),
+                       h) for h in g_hist])))
+    id_train = np.concatenate([inner_distance_shape_contexts(contour_points(s, 60), s) for s in sample[:80]])
+    id_book = Codebook.fit(id_train, k=100, seed=0)
+    g_id = [id_book.histogram(inner_distance_shape_contexts(contour_points(g, 60), g)) for g in gallery]
+
+    def idsc(m):
+        a = align_silhouette(m, model.size) >= 0.5
+        h = id_book.histogram(inner_distance_shape_contexts(contour_points(a, 60), a))
+        return int(np.argmin([chi2_distance(h, g) for g in g_id]))
+
+    run("inner-distance shape context, k=100, chi2 (baseline)", idsc)
+    print(f"\n## {len(qs)} queries, {len(model.classes)} classes (chance {100 / len(model.classes):.1f} %)")
+    print("| method | top-1 % | median ms per query | p95 ms |")
+    print("|---|---|---|---|")
+    for name, (pred, ms) in results.items():
+        print(f"| {name} | {100 * np.mean(pred == truth):.1f} | {np.median(ms):.1f} | {np.percentile(ms, 95):.1f} |")
+
+
+if __name__ == "__main__":
+    main()
