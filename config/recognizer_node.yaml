@@ -26,3 +26,4 @@
     reliable: false           # reliable sensor subscriptions (lossless from `bag play`; only reliable publishers match)
     use_depth: true           # camera/depth/image_raw (registered: the image's size and stamp), when the database has depth
     depth_timeout: 0.5        # s to wait for a view's depth image before going on without it
+    class_model: ""           # model folder from fd-active-recog classes build: ~/recognize also answers the class

@@ -114,6 +114,8 @@ PARAMETERS = {
     "use_depth": Param(True, description="subscribe to camera/depth/image_raw (registered to the image: same size "
                                          "and stamp) and use it when the database holds depth signatures",
                        read_only=True),
+    "class_model": Param("", description="model folder from fd-active-recog classes build: ~/recognize also "
+                                         "answers the class of the last view's silhouette"),
     "depth_timeout": Param(0.5, non_negative, ">= 0 (seconds)",
                            "s to wait for the depth image of a view's image before going on without it"),
 }
@@ -175,6 +177,7 @@ class RecognizerNode(Node):
         self._episode = threading.Lock()
         self._engine: Engine | None = None
         self._engine_key: tuple | None = None
+        self._classes = None  # (path, mtime, ClassRecognizer)
         # Load the database now, so the first trigger does not spend seconds on it while frames
         # go by; a bad or missing database is reported here and again on every trigger.
         try:
@@ -380,6 +383,27 @@ class RecognizerNode(Node):
             self._engine_key = key
         return self._engine
 
+    def _classify(self, engine: Engine) -> dict:
+        """`class` and `classes` of the last view's silhouette (method C), or `class_error`."""
+        from ..classes.recognizer import ClassRecognizer
+        from ..classes.training import load_class_model
+
+        path = str(self._param("class_model"))
+        try:
+            p = Path(path)
+            key = (path, p.stat().st_mtime if p.exists() else None)
+            if self._classes is None or self._classes[0] != key:
+                self._classes = (key, ClassRecognizer(load_class_model(path)))
+            masks = [proposal.mask for _, proposal in engine.seen if proposal.mask is not None]
+            if not masks:
+                raise FdError("no view gave a silhouette")
+            result = self._classes[1].recognize_mask(masks[-1])
+        except (FdError, OSError) as exc:
+            self.get_logger().error(f"class recognition failed: {exc}")
+            return {"class": None, "classes": [], "class_error": str(exc)}
+        top = result.classes[0]["class"] if result.classes else None
+        return {"class": top, "classes": result.classes, "class_shape": result.shape, "class_pose": result.pose}
+
     def _on_recognize(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         if not self._episode.acquire(blocking=False):
             response.success = False
@@ -462,6 +486,8 @@ class RecognizerNode(Node):
                 break
         result = engine.result()
         doc = result_document(result, views, time.perf_counter() - t0, stop_reason)
+        if str(self._param("class_model")):
+            doc.update(self._classify(engine))
         if result.T_world_obj is not None:
             # Stamped with the last view's image: the answer describes the scene at that instant.
             self.object_pose_pub.publish(pose_stamped(result.T_world_obj, world, img_msg.header.stamp))
