@@ -567,7 +567,7 @@ def build_parser() -> argparse.ArgumentParser:
     cl = sub.add_parser("classes", help="class recognition from one silhouette with 3D shape priors (method C)")
     cl_sub = cl.add_subparsers(dest="classes_command", required=True)
     cb = cl_sub.add_parser("build", help="synthesise silhouettes from a shape prior and grow the forests")
-    cb.add_argument("--prior", required=True, help="shape prior: human")
+    cb.add_argument("--prior", required=True, choices=["human", "lamp"], help="shape prior")
     cb.add_argument("--classes", required=True, help="gallery YAML: classes: [{name, shape: {...}}, ...]")
     cb.add_argument("--out", required=True, help="model folder to write")
     for name, what in (("poses", "poses M"), ("cameras", "cameras K"), ("perturbations", "perturbations R"),

@@ -45,8 +45,35 @@ class HumanFamily:
         return self.prior.mesh(shape, pose, origin)
 
 
+class LampFamily:
+    """Desk lamps (a parametric part family): link and shade proportions as x_S, nodding and
+    reaching as x_A (`parts.py`)."""
+
+    name = "lamp"
+    motions = ("nod", "reach")
+
+    def __init__(self) -> None:
+        from . import parts
+
+        self.parts = parts
+        self.prior = parts.default_prior()
+        self.parameters = tuple(parts.validate_shape({}))
+
+    def validate(self, shape: Mapping[str, float]) -> dict[str, float]:
+        """All proportions in [0, 1] (unnamed ones at 0.5); a ConfigError on unknown names or values."""
+        return self.parts.validate_shape(shape)
+
+    def pose(self, motion: str, phase: float) -> Any:
+        """The pose of a pose latent (motion family, phase)."""
+        return self.parts.pose_from_latent(motion, phase)
+
+    def mesh(self, shape: Mapping[str, float], pose: Any, origin: str = "centre") -> trimesh.Trimesh:
+        """The posed lamp."""
+        return self.prior.mesh(shape, pose, origin)
+
+
 _FAMILIES: dict[str, Any] = {}
-FACTORIES = {"human": HumanFamily}
+FACTORIES = {"human": HumanFamily, "lamp": LampFamily}
 
 
 def family(name: str) -> Any:
@@ -63,4 +90,9 @@ def human_family() -> HumanFamily:
     return family("human")
 
 
-FACTORIES_BY_NAME = {"human": human_family}  # picklable factories, for training workers
+def lamp_family() -> LampFamily:
+    """The desk-lamp prior (a picklable factory for training workers)."""
+    return family("lamp")
+
+
+FACTORIES_BY_NAME = {"human": human_family, "lamp": lamp_family}  # picklable factories, for training workers

@@ -40,7 +40,7 @@ from .forest import ForestParams, RandomForest, similarity_weights
 FORMAT_NAME = "fd_active_recog.classes.model"
 FORMAT_VERSION = 1
 RENDER = CameraIntrinsics(256, 256, 400.0, 400.0, 127.5, 127.5, "none", ())
-RENDER_DISTANCE = 6.0  # metres: a 2 m body fills about half of the 256-pixel render
+RENDER_DISTANCE_RADII = 4.0  # camera distance in bounding radii: any object fills ~200 of the 256 pixels
 
 
 @dataclass(frozen=True)
@@ -48,7 +48,7 @@ class ClassTrainingParams:
     """Sizes of the synthetic training set and of the forests (paper: M = K = 50, R = 250,
     D = 12,000, 30 trees of depth 30)."""
 
-    poses: int = 20  # M: half walk-cycle phases, half jumping-jack phases
+    poses: int = 20  # M: phases of the prior's motions (human: walk cycle, jumping jacks), shared out
     cameras: int = 20  # K: azimuth all round, elevation -15..35 degrees
     perturbations: int = 20  # R: jittered rest-pose copies per class for F_S
     shape_jitter: float = 0.03  # sigma of the perturbations, in [0, 1] modifier units
@@ -100,11 +100,13 @@ def read_classes(path: str | Path, parameters: Sequence[str], validate: Callable
     return out
 
 
-def pose_latents(count: int) -> list[tuple[str, float]]:
-    """M pose latents (family, phase): walk phases and jumping-jack phases, evenly spaced."""
-    walk = count // 2
-    return ([("walk", i / walk) for i in range(walk)]
-            + [("jumping_jack", i / (count - walk)) for i in range(count - walk)])
+def pose_latents(count: int, motions: Sequence[str] = ("walk", "jumping_jack")) -> list[tuple[str, float]]:
+    """M pose latents (motion, phase): the motions' phases, evenly spaced, the count shared out."""
+    out = []
+    for i, motion in enumerate(motions):
+        n = count // len(motions) + (1 if i < count % len(motions) else 0)
+        out += [(motion, k / n) for k in range(n)]
+    return out
 
 
 def camera_directions(count: int, seed: int) -> np.ndarray:
@@ -119,8 +121,9 @@ def render_aligned(vertices: np.ndarray, faces: np.ndarray, directions: np.ndarr
     """Aligned silhouettes (K, size, size) uint8 0..255 of a mesh (centred) seen from each direction."""
     R_obj_cam = look_at_rotation(-directions)
     out = np.zeros((len(directions), size, size), np.uint8)
+    distance = RENDER_DISTANCE_RADII * float(np.linalg.norm(vertices, axis=1).max())
     for k, R in enumerate(R_obj_cam):
-        mask = render_model_silhouette(vertices, faces, make_transform(R.T, [0.0, 0.0, RENDER_DISTANCE]), RENDER,
+        mask = render_model_silhouette(vertices, faces, make_transform(R.T, [0.0, 0.0, distance]), RENDER,
                                        closed=True)
         if mask.any():
             out[k] = np.round(align_silhouette(mask, size) * 255).astype(np.uint8)
@@ -244,7 +247,7 @@ def train_class_model(prior_name: str, prior_factory: Callable[[], Any], gallery
     started = time.perf_counter()
     workers = workers or os.cpu_count() or 1
     prior = prior_factory()
-    poses = pose_latents(params.poses)
+    poses = pose_latents(params.poses, prior.motions)
     directions = camera_directions(params.cameras, params.seed)
     rng = np.random.default_rng(params.seed)
     jobs = [(prior_factory, c.shape, pose, directions, params.size) for c in gallery for pose in poses]

@@ -120,3 +120,26 @@ def test_classes_recognize_prints_one_line_per_image(model_dir, tmp_path, capsys
     assert set(lines[0]["pose"]) == {"motion", "phase"} and lines[0]["shape"] is not None
     assert (tmp_path / "meshes" / "q.ply").is_file()
     assert lines[1]["error"] and "no object" in lines[1]["error"] and lines[1]["classes"] == []
+
+
+def test_the_lamp_family_trains_and_recognises_too(tmp_path):
+    from fd_active_recog.classes.priors import lamp_family
+
+    fam = lamp_family()
+    shapes = {"short_wide": {"lower_arm": 0.0, "upper_arm": 0.0, "base_radius": 1.0},
+              "long_narrow": {"lower_arm": 1.0, "upper_arm": 1.0, "base_radius": 0.0, "head_radius": 0.0},
+              "big_shade": {"head_radius": 1.0, "head_depth": 1.0}}
+    gallery = [GalleryClass(n, fam.validate(s)) for n, s in shapes.items()]
+    model = train_class_model("lamp", lamp_family, gallery, SMALL, workers=2, progress=False)
+    assert {m for m, _ in model.poses} == {"nod", "reach"}
+    rec = ClassRecognizer(model)
+    rng = np.random.default_rng(3)
+    right = 0
+    for k in range(9):
+        name = list(shapes)[k % 3]
+        mesh = fam.mesh(fam.validate(shapes[name]), fam.pose("reach" if k % 2 else "nod", float(rng.uniform())))
+        az = rng.uniform(0, 2 * np.pi)
+        d = np.array([[np.cos(az) * 0.95, np.sin(az) * 0.95, 0.31]])
+        aligned = render_aligned(np.asarray(mesh.vertices), np.asarray(mesh.faces), d, 120)[0]
+        right += rec.recognize_mask(np.pad(aligned >= 128, 10)).classes[0]["class"] == name
+    assert right >= 7
