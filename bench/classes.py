@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 import numpy as np
 from common import ROOT
@@ -51,8 +52,14 @@ def model_for(params: ClassTrainingParams):
     """The cached model of the gallery for these training parameters, trained when missing."""
     fam = human_family()
     gallery = read_classes(GALLERY, fam.parameters, fam.validate)
+    import hashlib
+
+    import fd_active_recog.classes.training as training
+
+    # Keyed by the training code too: a model built by other code is not reused.
+    code = hashlib.sha256(Path(training.__file__).read_bytes()).hexdigest()[:12]
     key = "_".join(str(v) for v in (params.poses, params.cameras, params.perturbations, params.features,
-                                     params.trees, params.depth, params.seed))
+                                     params.trees, params.depth, params.seed, code))
     path = cache_dir() / "bench" / f"human_classes_{key}"
     try:
         return load_class_model(path), None
