@@ -71,8 +71,9 @@ def model_for(params: ClassTrainingParams):
     return model, time.perf_counter() - t0
 
 
-def queries(model, count: int, seed: int):
-    """(class index, mask) of random phenotype, motion phase and camera."""
+def queries(model, count: int, seed: int, with_scene: bool = False):
+    """(class index, mask) of random phenotype, motion phase and camera; with `with_scene`, also
+    the mesh and camera direction, for a second view of the same scene."""
     fam = human_family()
     rng = np.random.default_rng(seed)
     out = []
@@ -81,10 +82,42 @@ def queries(model, count: int, seed: int):
         motion = "walk" if rng.random() < 0.5 else "jumping_jack"
         mesh = fam.mesh(model.classes[s].shape, fam.pose(motion, float(rng.uniform(0, 1))))
         az, el = rng.uniform(0, 2 * np.pi), np.radians(rng.uniform(-15, 35))
-        d = np.array([[np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)]])
-        aligned = render_aligned(np.asarray(mesh.vertices), np.asarray(mesh.faces), d, SIZE)[0]
-        out.append((s, np.pad(aligned >= 128, 8)))
+        d = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+        out.append((s, view_of(mesh, d)) + ((mesh, d) if with_scene else ()))
     return out
+
+
+def view_of(mesh, direction: np.ndarray) -> np.ndarray:
+    """The padded binary silhouette of a mesh from a camera direction."""
+    aligned = render_aligned(np.asarray(mesh.vertices), np.asarray(mesh.faces), direction[None], SIZE)[0]
+    return np.pad(aligned >= 128, 8)
+
+
+def active(model, rec, count: int, seed: int) -> None:
+    """One view against one view plus a planned, or a random, second view (azimuth turn)."""
+    from fd_active_recog.classes.active import OFFSETS_DEG, fuse, plan_second_view, turned
+
+    fam = human_family()
+    names = [c.name for c in model.classes]
+    rng = np.random.default_rng(seed + 1)
+    hits = {"one view": 0, "planned second view": 0, "random second view": 0}
+    plan_ms = []
+    qs = queries(model, count, seed + 2, with_scene=True)
+    for s, mask, mesh, d in qs:
+        first = rec.recognize_mask(mask)
+        hits["one view"] += first.classes[0]["class"] == names[s]
+        t0 = time.perf_counter()
+        planned = plan_second_view(model, fam, first)
+        plan_ms.append((time.perf_counter() - t0) * 1e3)
+        for name, off in (("planned second view", planned), ("random second view", float(rng.choice(OFFSETS_DEG)))):
+            second = rec.recognize_mask(view_of(mesh, turned(d, off)))
+            hits[name] += fuse([first, second], names)[0]["class"] == names[s]
+    print(f"\n## Active class recognition: {count} scenes, a second view by an azimuth turn of 30-330 degrees")
+    print("| views | top-1 % |")
+    print("|---|---|")
+    for name, h in hits.items():
+        print(f"| {name} | {100 * h / count:.1f} |")
+    print(f"- planning the second view: median {np.median(plan_ms):.0f} ms")
 
 
 def gallery_silhouettes(model) -> list[np.ndarray]:
@@ -102,6 +135,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--queries", type=int, default=120)
     ap.add_argument("--seed", type=int, default=5)
+    ap.add_argument("--active", type=int, default=60, help="scenes of the active (two-view) comparison; 0: none")
     for name in ("poses", "cameras", "perturbations", "features", "trees", "depth"):
         ap.add_argument(f"--{name}", type=int)
     args = ap.parse_args()
@@ -168,6 +202,8 @@ def main() -> None:
     print("|---|---|---|---|")
     for name, (pred, ms) in results.items():
         print(f"| {name} | {100 * np.mean(pred == truth):.1f} | {np.median(ms):.1f} | {np.percentile(ms, 95):.1f} |")
+    if args.active:
+        active(model, rec, args.active, args.seed)
 
 
 if __name__ == "__main__":

@@ -143,3 +143,27 @@ def test_the_lamp_family_trains_and_recognises_too(tmp_path):
         aligned = render_aligned(np.asarray(mesh.vertices), np.asarray(mesh.faces), d, 120)[0]
         right += rec.recognize_mask(np.pad(aligned >= 128, 10)).classes[0]["class"] == name
     assert right >= 7
+
+
+def test_a_second_view_is_planned_among_the_turns_and_the_views_fuse(model_dir):
+    from fd_active_recog.classes.active import OFFSETS_DEG, fuse, plan_second_view, turned
+
+    m = load_class_model(model_dir)
+    rec = ClassRecognizer(m)
+    fam = human_family()
+    mesh = fam.mesh(fam.validate(GALLERY["child"]), fam.pose("walk", 0.4))
+    d = np.array([0.0, -1.0, 0.2]) / np.linalg.norm([0.0, -1.0, 0.2])
+
+    def view(direction):
+        return np.pad(render_aligned(np.asarray(mesh.vertices), np.asarray(mesh.faces), direction[None], 120)[0]
+                      >= 128, 10)
+
+    first = rec.recognize_mask(view(d))
+    off = plan_second_view(m, fam, first)
+    assert off in OFFSETS_DEG
+    assert np.allclose(np.linalg.norm(turned(d, off)), 1) and turned(d, off)[2] == pytest.approx(d[2])
+    fused = fuse([first, rec.recognize_mask(view(turned(d, off)))], [c.name for c in m.classes])
+    assert abs(sum(c["posterior"] for c in fused) - 1) < 1e-5
+    # Fusing a view with itself sharpens, never reorders, its ranking.
+    twice = fuse([first, first], [c.name for c in m.classes])
+    assert twice[0]["class"] == first.classes[0]["class"] and twice[0]["posterior"] >= first.classes[0]["posterior"]
