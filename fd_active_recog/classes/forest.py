@@ -39,8 +39,6 @@ import ctypes
 import json
 import multiprocessing
 import os
-import stat
-import tempfile
 import time
 import zipfile
 from collections.abc import Callable
@@ -53,6 +51,7 @@ import numpy as np
 
 from .. import __version__
 from ..errors import ConfigError, DatabaseError
+from ..io.files import save_npz_atomically
 
 FORMAT_NAME = "fd_active_recog.classes.forest"
 FORMAT_VERSION = 1
@@ -783,17 +782,7 @@ class RandomForest:
         }
         arrays = {k: getattr(self, k) for k in _ARRAYS}
         arrays["manifest"] = np.frombuffer(json.dumps(manifest).encode(), dtype=np.uint8)
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-        try:
-            os.chmod(tmp, stat.S_IMODE(target.stat().st_mode) if target.is_file() else 0o644)
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, **arrays)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, target)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        save_npz_atomically(target, arrays)
 
     @classmethod
     def load(cls, path: str | Path) -> RandomForest:

@@ -72,6 +72,7 @@ import trimesh
 from ..errors import ConfigError
 from . import assets
 from . import kinematics as kin
+from .latents import unit_value
 from .macro import MODIFIERS, MacroWeights, macro_target_names, validate_shape
 
 # OBJ (decimetres, y up, facing +z) to metres, z up, facing -y: 0.1 * Rx(90 degrees), as the rig's
@@ -91,12 +92,7 @@ WALK_REFERENCE = {"gender": 0.0}  # the body the walk's offsets are read against
 
 
 def _phase(value: Any, what: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise ConfigError(f"{what} phase must be a number in [0, 1], not {value!r}")
-    value = float(value)
-    if not math.isfinite(value) or not 0.0 <= value <= 1.0:
-        raise ConfigError(f"{what} phase must lie in [0, 1], got {value}")
-    return value
+    return unit_value(value, f"{what} phase")
 
 
 @dataclass(frozen=True)

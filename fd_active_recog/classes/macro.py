@@ -41,13 +41,11 @@ targets (so its all-0.5 body carries half of each of them, MakeHuman's none).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
-from numbers import Real
 
 import numpy as np
 
-from ..errors import ConfigError
+from .latents import unit_parameters
 
 MODIFIERS = ("gender", "age", "muscle", "weight", "height", "proportions")
 DEFAULT_VALUE = 0.5
@@ -97,23 +95,7 @@ def macro_target_names() -> list[tuple[str, tuple[str, ...]]]:
 
 def validate_shape(shape: Mapping[str, float] | None) -> dict[str, float]:
     """All six modifiers as floats in [0, 1] (unnamed ones at 0.5); a ConfigError on anything else."""
-    if shape is None:
-        shape = {}
-    if not isinstance(shape, Mapping):
-        raise ConfigError(f"a body shape is a mapping of modifier names to values, not {type(shape).__name__}")
-    unknown = sorted(str(k) for k in shape if k not in MODIFIERS)
-    if unknown:
-        raise ConfigError(f"unknown MakeHuman macro modifier(s) {', '.join(unknown)}; known: {', '.join(MODIFIERS)}")
-    out = {}
-    for name in MODIFIERS:
-        value = shape.get(name, DEFAULT_VALUE)
-        if isinstance(value, bool) or not isinstance(value, Real | np.floating | np.integer):
-            raise ConfigError(f"macro modifier {name} must be a number in [0, 1], not {value!r}")
-        value = float(value)
-        if not math.isfinite(value) or not 0.0 <= value <= 1.0:
-            raise ConfigError(f"macro modifier {name} must lie in [0, 1], got {value}")
-        out[name] = value
-    return out
+    return unit_parameters(shape, MODIFIERS, DEFAULT_VALUE, "a body shape", "MakeHuman macro modifier")
 
 
 def variable_values(shape: Mapping[str, float] | None) -> dict[str, float]:

@@ -80,6 +80,7 @@ import numpy as np
 import trimesh
 
 from ..errors import ConfigError
+from .latents import unit_parameters, unit_value
 
 PARAMETERS = ("base_radius", "post_height", "lower_arm", "upper_arm", "head_radius", "head_depth")
 RANGES: dict[str, tuple[float, float]] = {
@@ -131,23 +132,7 @@ JOINT_MOVES = {"shoulder": ("lower_arm", "upper_arm", "head"), "elbow": ("upper_
 
 def validate_shape(shape: Mapping[str, float] | None) -> dict[str, float]:
     """All six proportions as floats in [0, 1] (unnamed ones at 0.5); a ConfigError on anything else."""
-    if shape is None:
-        shape = {}
-    if not isinstance(shape, Mapping):
-        raise ConfigError(f"a lamp shape is a mapping of proportion names to values, not {type(shape).__name__}")
-    unknown = sorted(str(k) for k in shape if k not in PARAMETERS)
-    if unknown:
-        raise ConfigError(f"unknown lamp proportion(s) {', '.join(unknown)}; known: {', '.join(PARAMETERS)}")
-    out = {}
-    for name in PARAMETERS:
-        value = shape.get(name, DEFAULT_VALUE)
-        if isinstance(value, bool) or not isinstance(value, Real | np.floating | np.integer):
-            raise ConfigError(f"lamp proportion {name} must be a number in [0, 1], not {value!r}")
-        value = float(value)
-        if not math.isfinite(value) or not 0.0 <= value <= 1.0:
-            raise ConfigError(f"lamp proportion {name} must lie in [0, 1], got {value}")
-        out[name] = value
-    return out
+    return unit_parameters(shape, PARAMETERS, DEFAULT_VALUE, "a lamp shape", "lamp proportion")
 
 
 def dimensions(shape: Mapping[str, float] | None = None) -> dict[str, float]:
@@ -174,12 +159,7 @@ def _number(value: Any, what: str) -> float:
 
 
 def _phase(value: Any, what: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, Real | np.floating | np.integer):
-        raise ConfigError(f"{what} phase must be a number in [0, 1], not {value!r}")
-    value = float(value)
-    if not math.isfinite(value) or not 0.0 <= value <= 1.0:
-        raise ConfigError(f"{what} phase must lie in [0, 1], got {value}")
-    return value
+    return unit_value(value, f"{what} phase")
 
 
 @dataclass(frozen=True)

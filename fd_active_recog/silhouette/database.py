@@ -12,8 +12,6 @@ import functools
 import json
 import multiprocessing
 import os
-import stat
-import tempfile
 import time
 import warnings
 import zipfile
@@ -31,6 +29,7 @@ from ..errors import ConfigError, DatabaseError, FdError
 from ..geometry.camera import CameraIntrinsics
 from ..geometry.frames import make_transform
 from ..geometry.viewsphere import ViewSphere, make_view_sphere, view_sphere_for_count
+from ..io.files import save_npz_atomically
 from ..objects.models import ObjectModel, load_objects_config
 from ..objects.render import render_model_silhouette
 from .contour import DEFAULT_SAMPLES, contour_from_mask
@@ -154,32 +153,7 @@ class Database:
         if self.depth is not None:
             arrays.update(self.depth.arrays())
         arrays["manifest"] = np.frombuffer(json.dumps(self.manifest).encode(), dtype=np.uint8)
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-        try:
-            # mkstemp makes the file private (0600); a database is shared like any file written
-            # with open(): keep the old file's mode, else the umask's.
-            os.chmod(tmp, stat.S_IMODE(target.stat().st_mode) if target.is_file() else 0o666 & ~_umask())
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, **arrays)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, target)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-
-
-def _umask() -> int:
-    # Linux reports it without changing it; os.umask would, for a moment, for every thread.
-    try:
-        for line in Path("/proc/self/status").read_text().splitlines():
-            if line.startswith("Umask:"):
-                return int(line.split()[1], 8)
-    except (OSError, ValueError, IndexError):
-        pass
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
+        save_npz_atomically(target, arrays)
 
 
 def is_database_file(path: str | Path) -> bool:
