@@ -64,7 +64,7 @@ from collections import OrderedDict
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import trimesh
@@ -72,7 +72,7 @@ import trimesh
 from ..errors import ConfigError
 from . import assets
 from . import kinematics as kin
-from .latents import unit_value
+from .latents import MotionPhase, unit_value
 from .macro import MODIFIERS, MacroWeights, macro_target_names, validate_shape
 
 # OBJ (decimetres, y up, facing +z) to metres, z up, facing -y: 0.1 * Rx(90 degrees), as the rig's
@@ -113,23 +113,17 @@ class JointRotations:
 
 
 @dataclass(frozen=True)
-class Walk:
+class Walk(MotionPhase):
     """A frame of the assets' walk cycle: ``phase * 40`` is the Blender frame; keyframes at phase k / 8."""
 
-    phase: float = 0.0
-
-    def __post_init__(self):
-        _phase(self.phase, "walk")
+    motion: ClassVar[str] = "walk"
 
 
 @dataclass(frozen=True)
-class JumpingJack:
+class JumpingJack(MotionPhase):
     """A jumping jack: 0 and 1 arms at the sides and legs together, 0.5 arms overhead and legs apart."""
 
-    phase: float = 0.0
-
-    def __post_init__(self):
-        _phase(self.phase, "jumping-jack")
+    motion: ClassVar[str] = "jumping-jack"
 
 
 PoseSpec = JointRotations | Walk | JumpingJack | None

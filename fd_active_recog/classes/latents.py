@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from numbers import Real
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -33,3 +34,14 @@ def unit_parameters(shape: Mapping[str, float] | None, names: Sequence[str], def
     if unknown:
         raise ConfigError(f"unknown {noun}(s) {', '.join(unknown)}; known: {', '.join(names)}")
     return {name: unit_value(shape.get(name, default), f"{noun} {name}") for name in names}
+
+
+@dataclass(frozen=True)
+class MotionPhase:
+    """A point of a periodic motion (a pose latent x_A): `phase` in [0, 1], 0 and 1 the same pose."""
+
+    phase: float = 0.0
+    motion: ClassVar[str] = "motion"
+
+    def __post_init__(self) -> None:
+        unit_value(self.phase, f"{self.motion} phase")

@@ -74,13 +74,13 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from numbers import Real
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import trimesh
 
 from ..errors import ConfigError
-from .latents import unit_parameters, unit_value
+from .latents import MotionPhase, unit_parameters, unit_value
 
 PARAMETERS = ("base_radius", "post_height", "lower_arm", "upper_arm", "head_radius", "head_depth")
 RANGES: dict[str, tuple[float, float]] = {
@@ -188,23 +188,17 @@ class JointAngles:
 
 
 @dataclass(frozen=True)
-class Nod:
+class Nod(MotionPhase):
     """A nod: 0 and 1 the rest pose, 0.25 the arm lowered and the shade aimed forward, 0.75 the reverse."""
 
-    phase: float = 0.0
-
-    def __post_init__(self):
-        _phase(self.phase, "nod")
+    motion: ClassVar[str] = "nod"
 
 
 @dataclass(frozen=True)
-class Reach:
+class Reach(MotionPhase):
     """A reach: 0 and 1 the rest pose, 0.5 both arm joints extended forward; the shade keeps its aim."""
 
-    phase: float = 0.0
-
-    def __post_init__(self):
-        _phase(self.phase, "reach")
+    motion: ClassVar[str] = "reach"
 
 
 PoseSpec = JointAngles | Nod | Reach | None
