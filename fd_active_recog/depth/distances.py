@@ -30,8 +30,9 @@ _CHUNK = 1 << 22  # elements of the (p, q, bins) intermediate per chunk
 def _base(kind: Distance, P: np.ndarray, Q: np.ndarray) -> np.ndarray:
     """One base distance (1)-(4) for every row pair: (len(P), len(Q))."""
     if kind is Distance.L2:
-        sq = (P * P).sum(1)[:, None] + (Q * Q).sum(1)[None, :] - 2.0 * P @ Q.T
-        return np.sqrt(np.maximum(sq, 0.0))
+        # cdist, not the Gram identity |p|^2 + |q|^2 - 2 p.q, which cancels to ~1e-5 between
+        # identical histograms of large counts.
+        return cdist(P, Q, "euclidean")
     if kind is Distance.HELLINGER:
         # Histograms are non-negative; sqrt of a mass-normalised histogram is the Bhattacharyya map.
         return _base(Distance.L2, np.sqrt(np.maximum(P, 0)), np.sqrt(np.maximum(Q, 0))) / np.sqrt(2.0)
