@@ -27,6 +27,9 @@ from .icp import IcpParams, SurfaceSamples, icp_point_to_plane
 from .views import DepthViews, cloud_size
 
 MIN_SIZE_SIGMA = 0.02  # a 2 % size difference is at the level of voxel and sensor noise
+# A camera nearer or farther than the database's sees a little less or more of a convex object's
+# surface, and its cloud's size changes by a few per cent: that much size misfit is free.
+SIZE_TOLERANCE = 0.05  # log ratio
 ENERGY_COMPONENTS = 16
 ENERGY_DEAD_ZONE = 2.0  # sigmas
 ROLLS = 24  # in-plane rotations tried for a depth-only candidate (CVFH does not see the roll)
@@ -126,7 +129,7 @@ class DepthCue(Cue):
         D = pairwise(self.kind, sig, self.sig).min(axis=0, keepdims=True)  # (1, signatures)
         row_cost = grouped_min(D, self.sig_row, len(self.db.view_object))[0] / self.sigma
         size = np.log(cloud_size(cloud))
-        row_cost = row_cost + np.abs(size - self.log_size) / self.size_sigma
+        row_cost = row_cost + np.maximum(np.abs(size - self.log_size) - SIZE_TOLERANCE, 0.0) / self.size_sigma
         return DepthEvidence(cloud, sig, np.asarray(view.T_world_cam, float), row_cost)
 
     def propose(self, view: View, with_candidates: bool | None = None) -> Proposal:

@@ -26,7 +26,7 @@ def assert_each_view_taken_once(ros, obj: str) -> None:
     """One episode: the right object from at least two distinct views, and no request refused (a
     late arm is waited for, not refused)."""
     ok, doc = ros.trigger(timeout=120)
-    assert doc["object"] == obj, (doc, ros.logs())
+    assert doc.get("object") == obj, (doc, ros.logs())  # an error answer shows its reason
     views = views_of(doc)
     assert len(views) >= 2
     assert_distinct(views)
