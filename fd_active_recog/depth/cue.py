@@ -31,7 +31,7 @@ MIN_SIZE_SIGMA = 0.02  # a 2 % size difference is at the level of voxel and sens
 # surface, and its cloud's size changes by a few per cent: that much size misfit is free.
 SIZE_TOLERANCE = 0.05  # log ratio
 ENERGY_COMPONENTS = 16
-ENERGY_DEAD_ZONE = 2.0  # sigmas
+ENERGY_DEAD_ZONE = 6.0  # sigmas (2, 4, 6 measured: docs/benchmarks.md)
 ROLLS = 24  # in-plane rotations tried for a depth-only candidate (CVFH does not see the roll)
 ROLL_POINTS = 64  # cloud points the roll search uses
 
