@@ -34,7 +34,9 @@ def test_interpolation_ends_at_both_poses_and_turns_at_a_constant_rate(fraction,
     np.testing.assert_allclose(interpolate_pose(a, b, 1.0), b, atol=1e-9)
     mid = interpolate_pose(a, b, fraction)
     whole = rotation_angle_deg(a[:3, :3], b[:3, :3])
-    assert rotation_angle_deg(a[:3, :3], mid[:3, :3]) == pytest.approx(fraction * whole, abs=1e-6)
+    # abs 1e-5 degrees: an angle from arccos of a trace resolves ~1e-6 degrees at best (hypothesis
+    # found a 6e-8 rad turn whose fraction came out as 0).
+    assert rotation_angle_deg(a[:3, :3], mid[:3, :3]) == pytest.approx(fraction * whole, abs=1e-5)
     assert mid[0, 3] == pytest.approx(0.1 + 0.2 * fraction)
 
 
