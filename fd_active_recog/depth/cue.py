@@ -111,8 +111,7 @@ class DepthCue(Cue):
     def _sigma(self, dist, X: np.ndarray) -> float:
         """Median over rows of `dist` to the nearest same-object view-sphere neighbour in X."""
         db = self.db
-        nb = db.neighbours[db.view_index]  # (T, M) neighbouring viewpoints of each row's view
-        rows = np.where(nb >= 0, db.lookup[db.view_object[:, None], np.maximum(nb, 0)], -1)
+        rows = db.rows_around(db.view_object, db.view_index)[1][:, 1:]  # (T, M) each row's neighbours
         ok = (rows >= 0) & self.has_depth[np.maximum(rows, 0)] & self.has_depth[:, None]
         d = dist(X[:, None, :], X[np.maximum(rows, 0)])
         nearest = np.where(ok, d, np.inf).min(axis=1)
@@ -206,11 +205,8 @@ class DepthCue(Cue):
 
     def predicted_rows(self, hyps: Sequence[Hypothesis], directions_world: np.ndarray) -> np.ndarray:
         """Database row each hypothesis predicts from each world viewing direction: (H, V)."""
-        R = np.stack([h.R_world_obj for h in hyps])
-        d_obj = np.einsum("hji,vj->hvi", R, directions_world)
-        view = np.argmax(d_obj @ self.db.directions.T, axis=2)
-        obj = np.array([h.object_index for h in hyps])
-        return self.db.lookup[obj[:, None], view]
+        return self.db.predicted_rows(np.array([h.object_index for h in hyps]),
+                                      np.stack([h.R_world_obj for h in hyps]), directions_world)
 
     def score(self, hypotheses: Sequence[Hypothesis], evidence: DepthEvidence) -> np.ndarray:
         """Cost of one view for each hypothesis: the distance (6) to the database view it predicts
@@ -224,8 +220,7 @@ class DepthCue(Cue):
         d_obj = np.einsum("hji,hj->hi", R, to_cam / np.linalg.norm(to_cam, axis=1)[:, None])
         nearest = np.argmax(d_obj @ db.directions.T, axis=1)
         obj = np.array([h.object_index for h in hypotheses])
-        views = np.concatenate([nearest[:, None], db.neighbours[nearest]], axis=1)
-        cand = np.where(views >= 0, db.lookup[obj[:, None], np.maximum(views, 0)], -1)
+        _, cand = db.rows_around(obj, nearest)
         cost = np.where(cand >= 0, evidence.row_cost[np.maximum(cand, 0)], np.inf)
         return cost.min(axis=1)
 

@@ -75,11 +75,8 @@ class SilhouetteCue(Cue):
 
     def predicted_rows(self, hyps: Sequence[Hypothesis], directions_world: np.ndarray) -> np.ndarray:
         """Database row each hypothesis predicts from each world viewing direction: (H, V)."""
-        R = np.stack([h.R_world_obj for h in hyps])  # (H, 3, 3)
-        d_obj = np.einsum("hji,vj->hvi", R, directions_world)  # R^T d
-        view = np.argmax(d_obj @ self.db.directions.T, axis=2)  # nearest database viewpoint
-        obj = np.array([h.object_index for h in hyps])
-        return self.db.lookup[obj[:, None], view]
+        return self.db.predicted_rows(np.array([h.object_index for h in hyps]),
+                                      np.stack([h.R_world_obj for h in hyps]), directions_world)
 
     def score(self, hyps: Sequence[Hypothesis], evidence: SilhouetteEvidence) -> np.ndarray:
         """Cost of one view for each hypothesis: silhouette misfit at the predicted rotation,
@@ -96,8 +93,7 @@ class SilhouetteCue(Cue):
         dist = np.linalg.norm(to_cam, axis=1)
         d_obj = np.einsum("hji,hj->hi", R, to_cam / dist[:, None])
         nearest = np.argmax(d_obj @ db.directions.T, axis=1)
-        views = np.concatenate([nearest[:, None], db.neighbours[nearest]], axis=1)  # (H, M)
-        rows = np.where(views >= 0, db.lookup[obj[:, None], np.maximum(views, 0)], -1)
+        views, rows = db.rows_around(obj, nearest)  # (H, M)
         # Predicted rotation of the model in a camera aimed at the predicted centre.
         p_cam = c @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
         rays = p_cam / np.linalg.norm(p_cam, axis=1)[:, None]
@@ -142,8 +138,7 @@ class SilhouetteCue(Cue):
         to_cam = cam_pos - c
         d_obj = np.einsum("hji,hj->hi", R, to_cam / np.linalg.norm(to_cam, axis=1)[:, None])
         nearest = np.argmax(d_obj @ db.directions.T, axis=1)
-        views = np.concatenate([nearest[:, None], db.neighbours[nearest]], axis=1)  # (H, M)
-        rows = np.where(views >= 0, db.lookup[obj[:, None], np.maximum(views, 0)], -1)
+        views, rows = db.rows_around(obj, nearest)  # (H, M)
         valid = rows >= 0
         _, q_flat, f_flat = pose_search(evidence.Zh, db.S[rows[valid]], db.k_index, db.n_samples)
         F = np.full(rows.shape, np.inf)

@@ -139,6 +139,20 @@ class Database:
         """The view sphere the database was rendered from (also the planner's candidate views)."""
         return sphere_from_manifest(self.manifest)
 
+    def predicted_rows(self, objects: np.ndarray, R_world_obj: np.ndarray, directions_world: np.ndarray) -> np.ndarray:
+        """Row each (object, rotation) predicts from each world viewing direction: the nearest
+        database viewpoint, (H, V); -1 where the object lacks that view."""
+        d_obj = np.einsum("hji,vj->hvi", R_world_obj, directions_world)  # R^T d
+        view = np.argmax(d_obj @ self.directions.T, axis=2)
+        return self.lookup[np.asarray(objects)[:, None], view]
+
+    def rows_around(self, objects: np.ndarray, views: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each viewpoint with its view-sphere neighbours (H, M+1, -1 padded) and their rows of
+        the objects (-1 where missing): the database being discrete, a view's match is sought there."""
+        around = np.concatenate([views[:, None], self.neighbours[views]], axis=1)
+        rows = np.where(around >= 0, self.lookup[np.asarray(objects)[:, None], np.maximum(around, 0)], -1)
+        return around, rows
+
     def view_rotations(self) -> np.ndarray:
         """R_obj_cam (V, 3, 3) of the render cameras."""
         from ..geometry.frames import look_at_rotation
