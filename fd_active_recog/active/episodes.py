@@ -19,7 +19,6 @@ from ..geometry.frames import (
     rotation_angle_deg,
 )
 from ..objects.models import ObjectModel
-from ..objects.render import render_model_silhouette, silhouette_iou
 from ..objects.scenes import SceneRenderer
 from .engine import Engine, Result
 from .nbv import Reachability, camera_pose
@@ -121,9 +120,9 @@ def held_out_iou(truth: Truth, T_world_obj: np.ndarray, camera: CameraIntrinsics
         d = rng.normal(size=3)
         T_world_cam = camera_pose(truth.T_world_centred[:3, 3], d / np.linalg.norm(d), distance)
         T_cam_world = invert_transform(T_world_cam)
-        a = render_model_silhouette(m.vertices, m.faces, T_cam_world @ truth.T_world_centred, camera)
-        b = render_model_silhouette(m.vertices + m.centre, m.faces, T_cam_world @ T_world_obj, camera)
-        ious.append(silhouette_iou(a, b))
+        a = m.silhouette_mesh.render(T_cam_world @ truth.T_world_centred, camera)
+        b = m.silhouette_mesh.render(T_cam_world @ centred_from_own(T_world_obj, m.centre), camera)
+        ious.append(a.iou(b))
     return float(np.mean(ious))
 
 

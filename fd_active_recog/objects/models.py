@@ -7,6 +7,7 @@ import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import StrEnum
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +15,7 @@ import trimesh
 
 from ..config import read_yaml
 from ..errors import ConfigError, DatabaseError, FdError, MeshError
+from .silhouette_mesh import SilhouetteMesh
 
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".dae", ".glb", ".gltf")
 UP_AXES = {
@@ -52,6 +54,11 @@ class ObjectModel:
     def extents(self) -> np.ndarray:
         """Axis-aligned size in metres."""
         return self.vertices.max(axis=0) - self.vertices.min(axis=0)
+
+    @cached_property
+    def silhouette_mesh(self) -> SilhouetteMesh:
+        """The centred mesh prepared for silhouette renders (welded, edges indexed), built once."""
+        return SilhouetteMesh.of(self.vertices, self.faces, True if self.closed else None)
 
     def trimesh(self) -> trimesh.Trimesh:
         """The centred mesh as a trimesh object."""

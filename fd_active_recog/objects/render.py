@@ -16,6 +16,7 @@ import os
 import weakref
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from ..geometry.camera import CameraIntrinsics
@@ -63,6 +64,106 @@ def mesh_edges(faces: np.ndarray) -> MeshEdges:
     return table
 
 
+@dataclass(frozen=True)
+class Silhouette:
+    """A binary silhouette stored as its bounding box: rows [row, row + h), columns [col, col + w)
+    of an image of `shape`. Verification compares thousands of trial silhouettes with one
+    observed mask, and whole-frame masks would cost more than the rasterising itself."""
+
+    shape: tuple[int, int]
+    row: int
+    col: int
+    crop: np.ndarray  # (h, w) bool
+
+    @classmethod
+    def empty(cls, shape: tuple[int, int]) -> Silhouette:
+        """The silhouette that covers no pixel."""
+        return cls(shape, 0, 0, np.zeros((0, 0), bool))
+
+    @property
+    def area(self) -> int:
+        """Number of pixels covered."""
+        return int(np.count_nonzero(self.crop))
+
+    def full(self) -> np.ndarray:
+        """The whole (H, W) uint8 mask."""
+        mask = np.zeros(self.shape, np.uint8)
+        h, w = self.crop.shape
+        mask[self.row : self.row + h, self.col : self.col + w] = self.crop
+        return mask
+
+    def touches_border(self) -> bool:
+        """True when a covered pixel lies in the outermost rows or columns of the image."""
+        if self.crop.size == 0:
+            return False
+        h, w = self.crop.shape
+        H, W = self.shape
+        return bool((self.row == 0 and self.crop[0].any()) or (self.row + h == H and self.crop[-1].any())
+                    or (self.col == 0 and self.crop[:, 0].any()) or (self.col + w == W and self.crop[:, -1].any()))
+
+    def iou(self, other: Silhouette | np.ndarray, other_area: int | None = None) -> float:
+        """Intersection over union with another silhouette or a whole-image boolean mask (0 when
+        both are empty); `other_area`, when known, saves counting the other's pixels."""
+        if isinstance(other, Silhouette):
+            r0, c0 = max(self.row, other.row), max(self.col, other.col)
+            r1 = min(self.row + self.crop.shape[0], other.row + other.crop.shape[0])
+            c1 = min(self.col + self.crop.shape[1], other.col + other.crop.shape[1])
+            inter = 0 if r1 <= r0 or c1 <= c0 else int(np.count_nonzero(
+                self.crop[r0 - self.row : r1 - self.row, c0 - self.col : c1 - self.col]
+                & other.crop[r0 - other.row : r1 - other.row, c0 - other.col : c1 - other.col]))
+            area = other.area if other_area is None else other_area
+        else:
+            h, w = self.crop.shape
+            inter = int(np.count_nonzero(self.crop & other[self.row : self.row + h, self.col : self.col + w]))
+            area = int(np.count_nonzero(other)) if other_area is None else other_area
+        return inter / max(self.area + area - inter, 1)
+
+    def moments(self) -> tuple[float, np.ndarray]:
+        """Area (pixels) and centroid (u, v)."""
+        if self.crop.size == 0:
+            return 0.0, np.zeros(2)
+        m = cv2.moments(self.crop.view(np.uint8), binaryImage=True)
+        area = float(m["m00"])
+        return area, np.array([m["m10"] + self.col * area, m["m01"] + self.row * area]) / max(area, 1.0)
+
+
+def _scan_outline(u_ends: np.ndarray, v_ends: np.ndarray, w: np.ndarray, shape: tuple[int, int]) -> Silhouette:
+    """Scan-convert the live edges of a chain (projected ends (L, 2) in u and v, integer weights
+    (L,)) into the pixel centres of nonzero winding number, inside the edges' bounding box."""
+    H, W = shape
+    # Reductions over the short axis of an (L, 2) array are slow in numpy: the two columns are
+    # compared instead.
+    ua, ub, va, vb = u_ends[:, 0], u_ends[:, 1], v_ends[:, 0], v_ends[:, 1]
+    y_lo, y_hi = np.minimum(va, vb), np.maximum(va, vb)
+    r0 = max(int(np.ceil(y_lo.min())), 0)
+    r1 = min(int(np.floor(y_hi.max())), H - 1)
+    c0 = max(int(np.ceil(np.minimum(ua, ub).min())), 0)
+    c1 = min(int(np.floor(np.maximum(ua, ub).max())), W - 1)
+    if r1 < r0 or c1 < c0:
+        return Silhouette.empty(shape)
+    bh, bw = r1 - r0 + 1, c1 - c0 + 1
+    # Half-open in y (rows y_lo <= y < y_hi): an outline vertex shared by two edges is crossed once.
+    row_lo = np.maximum(np.ceil(y_lo) - r0, 0).astype(np.int64)
+    row_hi = np.minimum(np.ceil(y_hi) - r0, bh).astype(np.int64)  # exclusive
+    rows_per_edge = np.maximum(row_hi - row_lo, 0)
+    total = int(rows_per_edge.sum())
+    if total == 0:
+        return Silhouette.empty(shape)
+    edge_idx = np.repeat(np.arange(len(w)), rows_per_edge)
+    starts = np.cumsum(rows_per_edge) - rows_per_edge
+    rows = row_lo[edge_idx] + (np.arange(total) - starts[edge_idx])
+    ua_, ub_ = ua[edge_idx] - c0, ub[edge_idx] - c0
+    va_, vb_ = va[edge_idx] - r0, vb[edge_idx] - r0
+    x = ua_ + (rows - va_) * (ub_ - ua_) / (vb_ - va_)
+    # A crossing counts for the pixel centres at or to the right of it, signed by the edge's
+    # direction in y; the cumulative sum along a row is then the winding number.
+    col = np.clip(np.ceil(x), 0, bw).astype(np.int64)
+    stride = bw + 1
+    diff = np.bincount(rows * stride + col, w[edge_idx] * np.sign(vb_ - va_), minlength=bh * stride)
+    coverage = np.cumsum(diff.reshape(bh, stride)[:, :bw], axis=1)
+    return Silhouette(shape, r0, c0, np.abs(coverage) > 0.5)
+
+
 def rasterize_silhouette(
     vertices_cam: np.ndarray, faces: np.ndarray, camera: CameraIntrinsics, closed: bool = False
 ) -> np.ndarray:
@@ -74,11 +175,17 @@ def rasterize_silhouette(
     outline counts on its left and top edges, not on its right and bottom ones, so a square
     from pixel 2.0 to 5.0 covers the 3 x 3 centres 2, 3 and 4.
     """
-    H, W = camera.height, camera.width
-    mask = np.zeros((H, W), np.uint8)
+    return rasterize_silhouette_cropped(vertices_cam, faces, camera, closed).full()
+
+
+def rasterize_silhouette_cropped(
+    vertices_cam: np.ndarray, faces: np.ndarray, camera: CameraIntrinsics, closed: bool = False
+) -> Silhouette:
+    """`rasterize_silhouette` as a bounding-box `Silhouette`."""
+    shape = (camera.height, camera.width)
     faces = faces if isinstance(faces, np.ndarray) else np.asarray(faces, dtype=np.int64)
     if len(faces) == 0:
-        return mask
+        return Silhouette.empty(shape)
     edges = mesh_edges(faces)
     z = vertices_cam[:, 2]
     in_front = z > NEAR_PLANE
@@ -103,39 +210,9 @@ def rasterize_silhouette(
                          minlength=len(edges.vertices))
     live = np.nonzero(np.rint(weight))[0]
     if len(live) == 0:
-        return mask
+        return Silhouette.empty(shape)
     ends = edges.vertices[live]
-    w = np.rint(weight[live])
-    ue, ve = u[ends], v[ends]  # (L, 2): from the lower vertex index to the higher
-    r0 = max(int(np.ceil(ve.min())), 0)
-    r1 = min(int(np.floor(ve.max())), H - 1)
-    c0 = max(int(np.ceil(ue.min())), 0)
-    c1 = min(int(np.floor(ue.max())), W - 1)
-    if r1 < r0 or c1 < c0:
-        return mask
-    bh, bw = r1 - r0 + 1, c1 - c0 + 1
-    y_lo, y_hi = ve.min(axis=1), ve.max(axis=1)
-    # Half-open in y (rows y_lo <= y < y_hi): an outline vertex shared by two edges is crossed once.
-    row_lo = np.maximum(np.ceil(y_lo) - r0, 0).astype(np.int64)
-    row_hi = np.minimum(np.ceil(y_hi) - r0, bh).astype(np.int64)  # exclusive
-    rows_per_edge = np.maximum(row_hi - row_lo, 0)
-    total = int(rows_per_edge.sum())
-    if total == 0:
-        return mask
-    edge_idx = np.repeat(np.arange(len(live)), rows_per_edge)
-    starts = np.cumsum(rows_per_edge) - rows_per_edge
-    rows = row_lo[edge_idx] + (np.arange(total) - starts[edge_idx])
-    ua_, ub_ = ue[edge_idx, 0] - c0, ue[edge_idx, 1] - c0
-    va_, vb_ = ve[edge_idx, 0] - r0, ve[edge_idx, 1] - r0
-    x = ua_ + (rows - va_) * (ub_ - ua_) / (vb_ - va_)
-    # A crossing counts for the pixel centres at or to the right of it, signed by the edge's
-    # direction in y; the cumulative sum along a row is then the winding number.
-    col = np.clip(np.ceil(x), 0, bw).astype(np.int64)
-    stride = bw + 1
-    diff = np.bincount(rows * stride + col, w[edge_idx] * np.sign(vb_ - va_), minlength=bh * stride)
-    coverage = np.cumsum(diff.reshape(bh, stride)[:, :bw], axis=1)
-    mask[r0 : r1 + 1, c0 : c1 + 1] = np.abs(coverage) > 0.5
-    return mask
+    return _scan_outline(u[ends], v[ends], np.rint(weight[live]), shape)
 
 
 def render_model_silhouette(

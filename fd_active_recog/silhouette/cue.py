@@ -169,5 +169,4 @@ class SilhouetteCue(Cue):
         """The 6-DoF pattern search on every view's silhouette (see `refine.refine_pose`)."""
         if self.refine_params is None or not evidence:
             return None
-        return refine_pose(model.vertices, model.faces, T_world_centred, [e.seen for e in evidence],
-                           self.refine_params, closed=model.closed)
+        return refine_pose(model.silhouette_mesh, T_world_centred, [e.seen for e in evidence], self.refine_params)

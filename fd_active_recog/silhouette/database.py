@@ -31,7 +31,6 @@ from ..geometry.frames import make_transform
 from ..geometry.viewsphere import ViewSphere, make_view_sphere, view_sphere_for_count
 from ..io.files import save_npz_atomically
 from ..objects.models import ObjectModel, load_objects_config
-from ..objects.render import render_model_silhouette
 from .contour import DEFAULT_SAMPLES, contour_from_mask
 from .descriptors import fourier_descriptors, kept_indices, modulus_features, select_K
 
@@ -296,7 +295,7 @@ def _object_views(model: ObjectModel, sphere: ViewSphere, settings: BuildSetting
     Z, valid = [], []
     for R in R_obj_cam:
         T_cam_obj = make_transform(R.T, [0.0, 0.0, d])
-        mask = render_model_silhouette(model.vertices, model.faces, T_cam_obj, cam, model.closed)
+        mask = model.silhouette_mesh.render(T_cam_obj, cam).full()
         contour = contour_from_mask(mask, n, min_area_px=16)
         if not contour.usable:
             valid.append(False)

@@ -12,7 +12,7 @@ from scipy.spatial.transform import Rotation
 
 from ..geometry.camera import CameraIntrinsics
 from ..geometry.frames import invert_transform, make_transform
-from ..objects.render import render_model_silhouette, silhouette_iou
+from ..objects.silhouette_mesh import SilhouetteMesh
 
 
 @dataclass(frozen=True)
@@ -29,21 +29,21 @@ class RefineParams:
 class ObservedView:
     """A silhouette seen from a known camera pose."""
 
-    mask: np.ndarray
+    mask: np.ndarray  # (H, W) bool
     camera: CameraIntrinsics
     T_world_cam: np.ndarray
 
+    def __post_init__(self) -> None:
+        self.mask = np.asarray(self.mask, dtype=bool)
+        self.area = int(np.count_nonzero(self.mask))
+        self.T_cam_world = invert_transform(self.T_world_cam)
 
-def mean_iou(
-    vertices: np.ndarray, faces: np.ndarray, T_world_centred: np.ndarray, views: list[ObservedView],
-    closed: bool = False,
-) -> float:
-    """Mean IoU of the model's silhouette at a pose with the observed silhouettes (`closed`: see
-    `render.rasterize_silhouette`)."""
+
+def mean_iou(mesh: SilhouetteMesh, T_world_centred: np.ndarray, views: list[ObservedView]) -> float:
+    """Mean IoU of the mesh's silhouette at a pose with the observed silhouettes."""
     total = 0.0
     for v in views:
-        T_cam = invert_transform(v.T_world_cam) @ T_world_centred
-        total += silhouette_iou(render_model_silhouette(vertices, faces, T_cam, v.camera, closed), v.mask)
+        total += mesh.render(v.T_cam_world @ T_world_centred, v.camera).iou(v.mask, v.area)
     return total / max(len(views), 1)
 
 
@@ -55,13 +55,11 @@ def keep_distance(T_world_centred: np.ndarray, T_world_cam: np.ndarray, distance
 
 
 def refine_pose(
-    vertices: np.ndarray,
-    faces: np.ndarray,
+    mesh: SilhouetteMesh,
     T_world_centred: np.ndarray,
     views: list[ObservedView],
     params: RefineParams = RefineParams(),
     distance: float | None = None,
-    closed: bool = False,
 ) -> tuple[np.ndarray, float, float]:
     """(refined pose, IoU before, IoU after): coordinate pattern search over rotation about the
     object centre and translation, halving the steps when no move improves.
@@ -80,8 +78,8 @@ def refine_pose(
 
     rot = np.radians(params.rotation_step_deg)
     start = place(T_world_centred.copy())
-    before = mean_iou(vertices, faces, start, views, closed)
-    best_T, best = pattern_search(start, before, 12, move, lambda T: mean_iou(vertices, faces, T, views, closed),
+    before = mean_iou(mesh, start, views)
+    best_T, best = pattern_search(start, before, 12, move, lambda T: mean_iou(mesh, T, views),
                                   params.levels, params.max_evaluations - 1)
     return best_T, before, best
 

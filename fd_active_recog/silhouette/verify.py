@@ -30,7 +30,7 @@ from ..errors import ConfigError
 from ..geometry.camera import CameraIntrinsics
 from ..geometry.frames import centred_from_own, make_transform, own_from_centred
 from ..objects.models import ObjectModel
-from ..objects.render import render_model_silhouette, silhouette_iou
+from ..objects.render import Silhouette
 from .refine import ObservedView, RefineParams, keep_distance, pattern_search, refine_pose
 
 
@@ -143,16 +143,17 @@ class MomentMatchedFit:
                  distance: float | None = None, cut_by_border: bool = False) -> None:
         """`cut_by_border`: the camera's own image cut the silhouette (undistortion can move the
         cut edge off the border of the observed mask)."""
-        self.model, self.observed, self.camera, self.distance = model, observed, camera, distance
+        self.model, self.camera, self.distance = model, camera, distance
+        self.observed = np.asarray(observed, dtype=bool)
+        self.observed_area = int(np.count_nonzero(observed))
         self.area, self.centroid = silhouette_moments(observed)
         # Moments of a silhouette cut by the border (or of none) say nothing about the pose.
         self.usable = self.area > 0 and not cut_by_border and not touches_border(observed)
         self.renders = 0
 
-    def _silhouette(self, T_cam_centred: np.ndarray) -> np.ndarray:
+    def _silhouette(self, T_cam_centred: np.ndarray) -> Silhouette:
         self.renders += 1
-        m = self.model
-        return render_model_silhouette(m.vertices, m.faces, T_cam_centred, self.camera, m.closed)
+        return self.model.silhouette_mesh.render(T_cam_centred, self.camera)
 
     def matched(self, T_cam_centred: np.ndarray) -> np.ndarray:
         """The pose moved so that its silhouette's centroid (and area, unless the distance is
@@ -162,8 +163,8 @@ class MomentMatchedFit:
         if not self.usable:
             return held
         rendered = self._silhouette(T_cam_centred)
-        area, centroid = silhouette_moments(rendered)
-        if area == 0 or touches_border(rendered):
+        area, centroid = rendered.moments()
+        if area == 0 or rendered.touches_border():
             return held
         cam, t = self.camera, T_cam_centred[:3, 3]
         u, v = cam.project(t[None])[0] + (self.centroid - centroid)
@@ -171,14 +172,14 @@ class MomentMatchedFit:
         depth = self.distance if self.distance is not None else np.linalg.norm(t) * np.sqrt(area / self.area)
         return make_transform(T_cam_centred[:3, :3], ray * (depth / np.linalg.norm(ray)))
 
-    def probe_silhouettes(self, T_cam_centred: np.ndarray) -> list[np.ndarray]:
+    def probe_silhouettes(self, T_cam_centred: np.ndarray) -> list[Silhouette]:
         """Silhouettes of a pose as seen here and turned by each of PROBE_TURNS about its centre."""
         R, t = T_cam_centred[:3, :3], T_cam_centred[:3, 3]
         return [self._silhouette(make_transform(P @ R, t)) for P in PROBE_TURNS]
 
     def iou(self, T_cam_centred: np.ndarray) -> float:
         """Overlap of the silhouette at a pose with the observed one."""
-        return silhouette_iou(self._silhouette(T_cam_centred), self.observed)
+        return self._silhouette(T_cam_centred).iou(self.observed, self.observed_area)
 
     def search(self, T_cam_centred: np.ndarray, rotation_step_deg: float, levels: int,
                max_renders: int) -> tuple[np.ndarray, float]:
@@ -232,7 +233,7 @@ def distinct_starts(search: MomentMatchedFit, poses: list[np.ndarray],
     probes = cache(lambda k: search.probe_silhouettes(make_transform(start(k)[:3, :3], start(0)[:3, 3])))
 
     def same(a: int, b: int) -> bool:
-        return all(silhouette_iou(x, y) >= SAME_START_IOU for x, y in zip(probes(a), probes(b), strict=True))
+        return all(x.iou(y) >= SAME_START_IOU for x, y in zip(probes(a), probes(b), strict=True))
 
     picked = distinct_poses(poses, params.starts_per_object, params.distinct_deg, same)
     return picked, [start(k) for k in picked]
@@ -260,7 +261,7 @@ def fit_objects(
         shrink = 0.5**first_level
         steps = RefineParams(params.rotation_step_deg * shrink, params.translation_step * m.radius * shrink,
                              levels, params.max_evaluations)
-        T, _, iou = refine_pose(m.vertices, m.faces, T, views, steps, distance, m.closed)
+        T, _, iou = refine_pose(m.silhouette_mesh, T, views, steps, distance)
         return T, iou
 
     def fine(fit: Fit) -> Fit:

@@ -30,9 +30,9 @@ def test_refinement_holds_a_known_distance(look_alikes, camera):
     T_true = make_transform(Rotation.from_euler("xyz", [0.4, 0.3, 0.2]).as_matrix(), [0.02, -0.01, 0.5])
     mask = render_model_silhouette(box.vertices, box.faces, T_true, camera) > 0
     views = [ObservedView(mask, camera, np.eye(4))]
-    T_fixed, _, iou_fixed = refine_pose(box.vertices, box.faces, T_true, views, RefineParams(), distance=0.6)
+    T_fixed, _, iou_fixed = refine_pose(box.silhouette_mesh, T_true, views, RefineParams(), distance=0.6)
     assert np.linalg.norm(T_fixed[:3, 3]) == pytest.approx(0.6)
-    T_free, _, iou_free = refine_pose(box.vertices, box.faces, T_true, views, RefineParams())
+    T_free, _, iou_free = refine_pose(box.silhouette_mesh, T_true, views, RefineParams())
     assert iou_free > 0.99 > iou_fixed
 
 

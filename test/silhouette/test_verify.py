@@ -15,7 +15,7 @@ from fd_active_recog.geometry.camera import CameraIntrinsics
 from fd_active_recog.geometry.frames import make_transform
 from fd_active_recog.geometry.viewsphere import view_sphere_for_count
 from fd_active_recog.objects.models import build_model, make_primitive
-from fd_active_recog.objects.render import render_model_silhouette, silhouette_iou
+from fd_active_recog.objects.render import render_model_silhouette
 from fd_active_recog.objects.scenes import SceneRenderer, random_pose
 from fd_active_recog.silhouette.database import BuildSettings, build_database
 from fd_active_recog.silhouette.recognizer import RecognizerParams, SingleViewRecognizer, full_search_params
@@ -194,8 +194,8 @@ def test_the_rotation_search_gets_out_of_the_tilt_and_depth_valley(camera):
     tilted = Rotation.from_rotvec([np.radians(10.0), 0.0, 0.0]).as_matrix() @ T_true[:3, :3]
     fit = MomentMatchedFit(rod, observed, camera)
     start = fit.matched(make_transform(tilted, T_true[:3, 3]))
-    _, _, iou_coordinatewise = refine_pose(rod.vertices, rod.faces, start, [ObservedView(observed, camera, np.eye(4))],
-                                           RefineParams(8.0, 0.05 * rod.radius, 3, 150), closed=rod.closed)
+    _, _, iou_coordinatewise = refine_pose(rod.silhouette_mesh, start, [ObservedView(observed, camera, np.eye(4))],
+                                           RefineParams(8.0, 0.05 * rod.radius, 3, 150))
     T, iou = fit.search(start, 8.0, 3, 150)
     assert iou > 0.98 and iou > iou_coordinatewise + 0.01
     assert np.degrees(Rotation.from_matrix(T[:3, :3] @ T_true[:3, :3].T).magnitude()) < 3.0
@@ -293,7 +293,7 @@ def test_a_pose_that_only_looks_the_same_from_here_is_a_start_of_its_own(camera,
     observed = render_model_silhouette(mug.vertices, mug.faces, make_transform(R, [0.0, 0.0, 0.5]), camera) > 0
     search = MomentMatchedFit(mug, observed, camera)
     here, turned = (search.probe_silhouettes(T @ np.linalg.inv(own)) for T in poses)
-    assert silhouette_iou(here[0], turned[0]) > 0.999 and silhouette_iou(here[2], turned[2]) < 0.98
+    assert here[0].iou(turned[0]) > 0.999 and here[2].iou(turned[2]) < 0.98
     params = VerifyParams(starts_per_object=2)
     assert distinct_starts(search, poses, params)[0] == [0, 1]
     monkeypatch.setattr(verify, "PROBE_TURNS", verify.PROBE_TURNS[:1])  # this view alone

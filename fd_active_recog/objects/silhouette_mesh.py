@@ -1,0 +1,126 @@
+"""A mesh prepared once for fast silhouette renders: the cost of a render follows the outline.
+
+`render.rasterize_silhouette` projects every vertex and computes every face's projected area
+before it finds the chain's live edges. Whether a face is turned to the camera does not need
+the projection: its projected signed area has the sign of det(A, B, C) = n . A in the camera
+frame, with n = (B - A) x (C - A), which in the mesh's own frame is n . A - n . c for the
+camera centre c. So a render evaluates one plane equation per face, finds the live edges (the
+outline and the folds) from the faces on either side, and projects only their end points.
+Vertices are welded first: a triangle soup (an STL file) would otherwise make every side of
+every face a live edge.
+
+Renders agree with `rasterize_silhouette` pixel for pixel (tests check it) except at pixel
+centres on an edge-on face. A pose that puts a vertex behind the near plane takes the general
+rasteriser, which drops such faces.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from ..geometry.camera import CameraIntrinsics
+from .render import NEAR_PLANE, MeshEdges, Silhouette, _scan_outline, rasterize_silhouette_cropped
+
+# A face whose plane passes within this fraction of the scene's size of the camera centre is
+# seen edge-on; its sign is rounding, and it takes no part in the chain.
+EDGE_ON = 1e-12
+
+
+@dataclass(frozen=True)
+class SilhouetteMesh:
+    """Welded vertices, face planes and edge incidences of one mesh, for `render`."""
+
+    vertices: np.ndarray  # (V, 3) welded, in the mesh's frame
+    faces: np.ndarray  # (F, 3) into `vertices`, degenerate faces dropped
+    closed: bool  # watertight with outward faces: front faces alone make the silhouette
+    normals: np.ndarray  # (F, 3) (B - A) x (C - A), not normalised
+    offsets: np.ndarray  # (F,) normal . A
+    radius: float  # bounding sphere about the frame's origin
+    pair_ends: np.ndarray  # (P, 2) vertex indices of the edges that two faces share
+    pair_faces: np.ndarray  # (P, 2) those two faces
+    pair_sense: np.ndarray  # (P, 2) +1 where the face's side runs from the first end to the second
+    other_ends: np.ndarray  # (Q, 2) border and non-manifold edges
+    other_edge: np.ndarray  # (I,) incidences on those edges: which edge (index into other_ends) ...
+    other_face: np.ndarray  # (I,) ... which face ...
+    other_sense: np.ndarray  # (I,) ... and its sense
+
+    @cached_property
+    def columns(self) -> np.ndarray:
+        """The vertices as a (3, V) array."""
+        return np.ascontiguousarray(self.vertices.T)
+
+    @classmethod
+    def of(cls, vertices: np.ndarray, faces: np.ndarray, closed: bool | None = None) -> SilhouetteMesh:
+        """Weld exact duplicate vertices, drop degenerate faces, and index the edges.
+
+        `closed` None decides from the welded mesh: every edge shared by two faces running it in
+        opposite directions, and a positive volume.
+        """
+        vertices = np.asarray(vertices, dtype=np.float64)
+        unique, inverse = np.unique(vertices, axis=0, return_inverse=True)
+        welded = inverse.reshape(-1)[np.asarray(faces, dtype=np.int64)]
+        a, b, c = welded.T
+        welded = welded[(a != b) & (b != c) & (c != a)]
+        edges = MeshEdges.of(welded)
+        incidences = np.bincount(edges.of_side.ravel(), minlength=len(edges.vertices))
+        net = np.bincount(edges.of_side.ravel(), edges.sense.ravel(), minlength=len(edges.vertices))
+        A, B, C = (unique[welded[:, k]] for k in range(3))
+        normals = np.cross(B - A, C - A)
+        offsets = np.einsum("ij,ij->i", normals, A)
+        if closed is None:
+            volume = offsets.sum() / 6.0  # sum of det(A, B, C) / 6 over the faces
+            closed = bool(len(welded) and (incidences == 2).all() and (net == 0).all() and volume > 0)
+        pair = incidences == 2
+        face_of = np.repeat(np.arange(len(welded)), 3)
+        side_edge = edges.of_side.ravel()
+        order = np.argsort(side_edge, kind="stable")
+        first = np.cumsum(incidences) - incidences  # where each edge's incidences start in `order`
+        pair_idx = np.nonzero(pair)[0]
+        slots = order[first[pair_idx][:, None] + np.arange(2)]  # (P, 2) positions in the side arrays
+        other_idx = np.nonzero(~pair)[0]
+        renumber = np.full(len(edges.vertices), -1)
+        renumber[other_idx] = np.arange(len(other_idx))
+        on_other = renumber[side_edge] >= 0
+        return cls(
+            unique, welded, closed, normals, offsets, float(np.linalg.norm(unique, axis=1).max(initial=0.0)),
+            edges.vertices[pair_idx], face_of[slots], edges.sense.ravel()[slots].astype(np.int8),
+            edges.vertices[other_idx], renumber[side_edge[on_other]], face_of[on_other],
+            edges.sense.ravel()[on_other].astype(np.int8),
+        )
+
+    def render(self, T_cam_mesh: np.ndarray, camera: CameraIntrinsics) -> Silhouette:
+        """The silhouette of the mesh placed at T_cam_mesh (same rules as `rasterize_silhouette`)."""
+        R, t = T_cam_mesh[:3, :3], T_cam_mesh[:3, 3]
+        shape = (camera.height, camera.width)
+        if len(self.faces) == 0:
+            return Silhouette.empty(shape)
+        if t[2] - self.radius <= NEAR_PLANE:
+            # Some vertex may lie behind the near plane: the general rasteriser leaves those faces out.
+            return rasterize_silhouette_cropped(self.vertices @ R.T + t, self.faces, camera, self.closed)
+        centre = -R.T @ t  # the camera centre in the mesh's frame
+        side = self.offsets - self.normals @ centre
+        tolerance = EDGE_ON * (float(np.linalg.norm(centre)) + self.radius) ** 3
+        orientation = (side > tolerance).astype(np.int8) - (side < -tolerance).astype(np.int8)
+        if self.closed:
+            orientation = np.minimum(orientation, 0)  # front faces have negative projected area
+        o = orientation[self.pair_faces]
+        pair_weight = self.pair_sense[:, 0] * o[:, 0] + self.pair_sense[:, 1] * o[:, 1]
+        live_pairs = np.nonzero(pair_weight)[0]
+        ends = self.pair_ends[live_pairs]
+        weight = pair_weight[live_pairs].astype(np.float64)
+        if len(self.other_ends):
+            other_weight = np.bincount(self.other_edge, self.other_sense * orientation[self.other_face],
+                                       minlength=len(self.other_ends))
+            live_other = np.nonzero(np.rint(other_weight))[0]
+            ends = np.concatenate([ends, self.other_ends[live_other]])
+            weight = np.concatenate([weight, np.rint(other_weight[live_other])])
+        if len(ends) == 0:
+            return Silhouette.empty(shape)
+        # All vertices at once, in columns: a fancy-indexed (N, 3) product costs several times more.
+        X = R @ self.columns + t[:, None]
+        u = camera.fx * X[0] / X[2] + camera.cx
+        v = camera.fy * X[1] / X[2] + camera.cy
+        return _scan_outline(u[ends], v[ends], weight, shape)

@@ -1,0 +1,85 @@
+"""The prepared silhouette mesh renders what the general rasteriser renders, pixel for pixel."""
+
+import numpy as np
+import pytest
+import trimesh
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from fd_active_recog.geometry.camera import CameraIntrinsics
+from fd_active_recog.geometry.frames import make_transform, random_rotation
+from fd_active_recog.objects.models import build_model, make_primitive
+from fd_active_recog.objects.render import Silhouette, rasterize_silhouette, silhouette_iou
+from fd_active_recog.objects.silhouette_mesh import SilhouetteMesh
+from fd_active_recog.silhouette.verify import silhouette_moments
+
+CAMERA = CameraIntrinsics(160, 120, 140.0, 140.0, 79.5, 59.5)
+
+
+def _soup(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
+    # As an STL file stores a mesh: three vertices of its own for every face.
+    return mesh.vertices[mesh.faces].reshape(-1, 3), np.arange(3 * len(mesh.faces)).reshape(-1, 3)
+
+
+def _meshes(rng: np.random.Generator) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    torus = trimesh.creation.torus(0.05, 0.02, major_sections=24, minor_sections=12)
+    box = trimesh.creation.box(extents=[0.08, 0.05, 0.12])
+    open_cup = trimesh.creation.cylinder(0.04, 0.1, sections=24)
+    keep = open_cup.face_normals[:, 2] < 0.9  # no lid
+    flipped = box.faces.copy()
+    flipped[::3] = flipped[::3, ::-1]  # inconsistent winding
+    noisy = trimesh.creation.icosphere(3, 0.05)
+    noisy.vertices += rng.normal(0, 0.002, noisy.vertices.shape)
+    return [("torus", torus.vertices, torus.faces), ("box", box.vertices, box.faces),
+            ("open cup", open_cup.vertices, open_cup.faces[keep]), ("inconsistent box", box.vertices, flipped),
+            ("noisy sphere", noisy.vertices, noisy.faces), ("torus soup", *_soup(torus)),
+            ("cup soup", *_soup(trimesh.Trimesh(open_cup.vertices, open_cup.faces[keep])))]
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_renders_equal_the_general_rasteriser(seed):
+    rng = np.random.default_rng(seed)
+    for name, vertices, faces in _meshes(rng):
+        mesh = SilhouetteMesh.of(vertices, faces)
+        tm = trimesh.Trimesh(vertices, faces, process=False)
+        closed = tm.is_watertight and tm.is_winding_consistent and tm.volume > 0  # as models.build_model
+        T = make_transform(random_rotation(rng), [rng.uniform(-0.04, 0.04), rng.uniform(-0.03, 0.03),
+                                                  rng.uniform(0.12, 0.5)])
+        expected = rasterize_silhouette(vertices @ T[:3, :3].T + T[:3, 3], faces, CAMERA, closed)
+        got = mesh.render(T, CAMERA).full()
+        assert np.array_equal(got, expected), (name, int((got != expected).sum()))
+
+
+def test_welding_makes_a_soup_closed_and_its_outline_short():
+    torus = trimesh.creation.torus(0.05, 0.02, major_sections=24, minor_sections=12)
+    soup = SilhouetteMesh.of(*_soup(torus))
+    assert soup.closed and len(soup.vertices) == len(torus.vertices) and len(soup.other_ends) == 0
+    cup = trimesh.creation.cylinder(0.04, 0.1, sections=24)
+    open_cup = SilhouetteMesh.of(cup.vertices, cup.faces[cup.triangles_center[:, 2] < 0.04])
+    assert not open_cup.closed and len(open_cup.other_ends) == 24  # the rim
+
+
+def test_a_pose_through_the_near_plane_drops_the_faces_behind_it():
+    box = trimesh.creation.box(extents=[0.1, 0.1, 0.1])
+    mesh = SilhouetteMesh.of(box.vertices, box.faces)
+    T = make_transform(np.eye(3), [0.0, 0.0, 0.02])  # the camera inside the box's bounding sphere
+    expected = rasterize_silhouette(box.vertices + T[:3, 3], box.faces, CAMERA, True)
+    assert np.array_equal(mesh.render(T, CAMERA).full(), expected)
+
+
+def test_cropped_overlap_area_and_moments_equal_the_whole_frame_ones(rng):
+    model = build_model("prism", make_primitive("prism", side=0.06, length=0.1), "p")
+    a, b = (model.silhouette_mesh.render(make_transform(random_rotation(rng), [0.01 * k, 0.0, 0.4]), CAMERA)
+            for k in (0, 1))
+    full_a, full_b = a.full(), b.full()
+    assert a.iou(b) == pytest.approx(silhouette_iou(full_a, full_b))
+    assert a.iou(full_b.astype(bool)) == pytest.approx(silhouette_iou(full_a, full_b))
+    assert a.area == full_a.sum()
+    area, centroid = a.moments()
+    expected_area, expected_centroid = silhouette_moments(full_a)
+    assert area == expected_area and np.allclose(centroid, expected_centroid)
+    empty = Silhouette.empty((CAMERA.height, CAMERA.width))
+    assert empty.area == 0 and empty.iou(empty) == 0.0 and not empty.touches_border()
+    far = model.silhouette_mesh.render(make_transform(np.eye(3), [0.2, 0.0, 0.4]), CAMERA)
+    assert far.touches_border() and far.area == far.full().sum()
