@@ -38,6 +38,7 @@ recognizer:
     translation_step: 0.05  # fraction of the object's bounding radius, halved per level (fine steps)
     coarse_levels: 3
     fine_levels: 2
-    max_evaluations: 150  # silhouette renders per object and stage
+    max_evaluations: 150  # silhouette renders per fit and stage
+    max_renders: 1500     # silhouette renders of one verified view in all (bench/high_face.py)
     tie_iou: 0.002        # another object's fit must beat the descriptors' choice by more than this
     full_search: true     # a verified view's candidates come from the whole database, 2x views per object

@@ -142,6 +142,8 @@ def cmd_recognize(args: argparse.Namespace) -> int:
     params = RecognizerParams.from_file(args.params)
     if args.no_clusters:
         params = replace(params, use_clusters=False)
+    if args.max_renders is not None:
+        params = replace(params, verify=replace(params.verify, max_renders=args.max_renders))
     # Views whose leading objects lack a mesh are ranked by descriptor cost alone.
     models = rebuild_models(
         db.manifest, OnMissing.WARN,
@@ -495,6 +497,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-clusters", action="store_true", help="match against the whole database")
     r.add_argument("--no-verify", action="store_true",
                    help="rank ambiguous views by descriptor cost only, without fitting the meshes (faster)")
+    r.add_argument("--max-renders", type=positive_int, metavar="N",
+                   help="silhouette renders one verified view may make in all (default: "
+                        f"recognizer.verify.max_renders of --params, else {RecognizerParams().verify.max_renders}); "
+                        "bounds the time a verified view takes")
     r.add_argument("--depth", action="append", metavar="DEPTH",
                    help="depth image of each image, in order: .npy float32 metres or 16-bit PNG millimetres")
     r.add_argument("--cue", choices=[c.value for c in CueMode],

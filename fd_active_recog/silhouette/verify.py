@@ -33,6 +33,9 @@ from ..objects.models import ObjectModel
 from ..objects.render import Silhouette
 from .refine import ObservedView, RefineParams, keep_distance, pattern_search, refine_pose
 
+# A fit allotted fewer renders than this is not started: its start's overlap stands for it.
+MIN_FIT_RENDERS = 8
+
 
 @dataclass(frozen=True)
 class VerifyParams:
@@ -59,6 +62,10 @@ class VerifyParams:
     # Silhouette renders per fit and stage, never exceeded (a coarse trial takes two, a 6-DoF
     # trial one).
     max_evaluations: int = 150
+    # Silhouette renders of one verified view in all, never exceeded: starts, coarse fits and
+    # fine steps share them (see `RenderBudget`). A count, not a time, so that a result does not
+    # depend on the machine.
+    max_renders: int = 1500
     tie_iou: float = 0.002  # another object's fit must overlap better than the descriptors' choice by more
     distinct_deg: float = 20.0  # starting poses of one object differ by at least this rotation
     full_search: bool = True  # the candidates of a verified view come from a search of the whole database
@@ -68,6 +75,8 @@ class VerifyParams:
         for name in counts:
             if getattr(self, name) < 1:
                 raise ConfigError(f"recognizer.verify.{name} must be >= 1, got {getattr(self, name)}")
+        if self.max_renders < MIN_FIT_RENDERS:
+            raise ConfigError(f"recognizer.verify.max_renders must be >= {MIN_FIT_RENDERS}, got {self.max_renders}")
         if self.fine_levels < 0:
             raise ConfigError(f"recognizer.verify.fine_levels must be >= 0, got {self.fine_levels}")
         if not 0 <= self.tie_iou < 1:
@@ -149,10 +158,12 @@ class MomentMatchedFit:
         self.area, self.centroid = silhouette_moments(observed)
         # Moments of a silhouette cut by the border (or of none) say nothing about the pose.
         self.usable = self.area > 0 and not cut_by_border and not touches_border(observed)
-        self.renders = 0
+        self.renders = 0  # since the last search began
+        self.total_renders = 0
 
     def _silhouette(self, T_cam_centred: np.ndarray) -> Silhouette:
         self.renders += 1
+        self.total_renders += 1
         return self.model.silhouette_mesh.render(T_cam_centred, self.camera)
 
     def matched(self, T_cam_centred: np.ndarray) -> np.ndarray:
@@ -219,24 +230,43 @@ def distinct_poses(poses: list[np.ndarray], count: int, min_angle_deg: float,
     return picked
 
 
-def distinct_starts(search: MomentMatchedFit, poses: list[np.ndarray],
-                    params: VerifyParams) -> tuple[list[int], list[np.ndarray]]:
+def distinct_starts(search: MomentMatchedFit, poses: list[np.ndarray], params: VerifyParams,
+                    count: int | None = None, max_renders: int | None = None) -> tuple[list[int], list[np.ndarray]]:
     """Which of an object's candidate poses T_cam_obj start fits, and those starts (centred frame),
     moved onto the observed moments, where the fit will hold them.
 
     Starts are distinct poses (`distinct_poses`) whose silhouettes also differ, here or after
     PROBE_TURNS, from those of every earlier start. The probes put every rotation at the first
     start's translation: symmetric copies can arrive with translations a few mm apart, which
-    would part silhouettes that the rotations alone make equal.
+    would part silhouettes that the rotations alone make equal. At most `count` starts
+    (default `params.starts_per_object`); a pose whose test would take the renders past
+    `max_renders` is not taken.
     """
     start = cache(lambda k: search.matched(centred_from_own(poses[k], search.model.centre)))
     probes = cache(lambda k: search.probe_silhouettes(make_transform(start(k)[:3, :3], start(0)[:3, 3])))
 
     def same(a: int, b: int) -> bool:
+        if max_renders is not None and search.total_renders + 2 * (1 + len(PROBE_TURNS)) > max_renders:
+            return True  # no renders left to tell them apart
         return all(x.iou(y) >= SAME_START_IOU for x, y in zip(probes(a), probes(b), strict=True))
 
-    picked = distinct_poses(poses, params.starts_per_object, params.distinct_deg, same)
+    picked = distinct_poses(poses, params.starts_per_object if count is None else count, params.distinct_deg, same)
     return picked, [start(k) for k in picked]
+
+
+class RenderBudget:
+    """The silhouette renders a verification may still make, shared out evenly and in order."""
+
+    def __init__(self, renders: int) -> None:
+        self.left = renders
+
+    def allot(self, shares: int, cap: int) -> int:
+        """An even share of what is left among `shares` consumers still to come, at most `cap`."""
+        return max(0, min(cap, self.left // max(shares, 1)))
+
+    def spend(self, renders: int) -> None:
+        """Count renders made."""
+        self.left -= renders
 
 
 def fit_objects(
@@ -257,35 +287,56 @@ def fit_objects(
     views = [ObservedView(undistorted_mask(mask, camera), camera, np.eye(4))]
     cut = touches_border(mask)
 
-    def six_dof(m: ObjectModel, T: np.ndarray, first_level: int, levels: int) -> tuple[np.ndarray, float]:
+    def six_dof(m: ObjectModel, T: np.ndarray, first_level: int, levels: int, renders: int) -> tuple[np.ndarray, float]:
         shrink = 0.5**first_level
         steps = RefineParams(params.rotation_step_deg * shrink, params.translation_step * m.radius * shrink,
-                             levels, params.max_evaluations)
+                             levels, renders)
         T, _, iou = refine_pose(m.silhouette_mesh, T, views, steps, distance)
         return T, iou
 
-    def fine(fit: Fit) -> Fit:
-        T, iou = six_dof(models[fit.object_index], fit.T_cam_obj, params.coarse_levels, params.fine_levels)
-        return Fit(fit.object_index, fit.start, iou, T)
-
+    # The fine steps keep a quarter of the budget; what the coarse stage leaves over is theirs too.
+    fine_reserve = min(params.finalists * params.max_evaluations, params.max_renders // 4) if params.fine_levels else 0
+    budget = RenderBudget(params.max_renders - fine_reserve)
     coarse: list[Fit] = []  # T_cam_obj holds the centred frame until the end
-    for index, poses in candidates[: params.objects]:
+    leading = candidates[: params.objects]
+    per_start = 2 + len(PROBE_TURNS)  # its moments, its probes, its overlap
+    for position, (index, poses) in enumerate(leading):
+        affordable = (budget.left - MIN_FIT_RENDERS) // per_start
+        if position > 0 and affordable < 1:
+            break  # the objects not reached follow the fitted ones in the descriptors' order
         m = models[index]
         search = MomentMatchedFit(m, views[0].mask, camera, distance, cut)
-        picked, starts = distinct_starts(search, poses, params)
+        count = max(1, min(params.starts_per_object, affordable))
+        picked, starts = distinct_starts(search, poses, params, count, max(budget.left - MIN_FIT_RENDERS - count, 2))
         overlap = [search.iou(T) for T in starts]
+        budget.spend(search.total_renders)
         tries = []
-        for k in np.argsort(overlap)[::-1][: params.fits_per_object]:
-            if search.usable:
-                T, iou = search.search(starts[k], params.rotation_step_deg, params.coarse_levels,
-                                       params.max_evaluations)
+        order = np.argsort(overlap)[::-1][: params.fits_per_object]
+        for n, k in enumerate(order):
+            later = len(order) - n + params.fits_per_object * (len(leading) - position - 1)
+            renders = budget.allot(later, params.max_evaluations)
+            if renders < MIN_FIT_RENDERS:
+                T, iou = starts[k], overlap[k]
+            elif search.usable:
+                T, iou = search.search(starts[k], params.rotation_step_deg, params.coarse_levels, renders)
+                budget.spend(search.renders)
             else:
-                T, iou = six_dof(m, starts[k], 0, params.coarse_levels)
+                T, iou = six_dof(m, starts[k], 0, params.coarse_levels, renders)
+                budget.spend(renders)
             tries.append(Fit(index, picked[k], iou, T))
         coarse.append(max(tries, key=lambda f: f.iou))
     coarse.sort(key=lambda f: -f.iou)
     finalists = coarse[: params.finalists] if params.fine_levels else []
-    fitted = [fine(f) for f in finalists]
+    fine_budget = RenderBudget(fine_reserve + max(budget.left, 0))
+    fitted = []
+    for n, fit in enumerate(finalists):
+        renders = fine_budget.allot(len(finalists) - n, params.max_evaluations)
+        if renders < MIN_FIT_RENDERS:
+            fitted.append(fit)
+            continue
+        T, iou = six_dof(models[fit.object_index], fit.T_cam_obj, params.coarse_levels, params.fine_levels, renders)
+        fine_budget.spend(renders)
+        fitted.append(Fit(fit.object_index, fit.start, iou, T))
     ranked = sorted(fitted + coarse[len(finalists):], key=lambda f: -f.iou)
     leader = next(k for k, f in enumerate(ranked) if f.object_index == candidates[0][0])
     if ranked[leader].iou >= ranked[0].iou - params.tie_iou:

@@ -73,6 +73,39 @@ def test_verification_follows_cost_ratio_and_its_switch(look_alikes, camera):
     assert not never.recognize(scene.image, camera).verified  # a runner-up costing no more than the best: none
 
 
+@pytest.mark.parametrize("budget", [40, 150])
+def test_a_verification_never_renders_more_than_its_budget_and_repeats_itself(look_alikes, camera, monkeypatch,
+                                                                             budget):
+    from fd_active_recog.objects.silhouette_mesh import SilhouetteMesh
+
+    objects, db = look_alikes
+    rng = np.random.default_rng(3)
+    renderer, plain = SceneRenderer(camera), SingleViewRecognizer(db)
+    scene = next(s for s in (renderer.render(objects[0], random_pose(rng, camera), rng) for _ in range(50))
+                 if len(plain.recognize(s.image, camera).objects) > 1)
+    renders = []
+    real_render = SilhouetteMesh.render
+
+    def counted(self, T, cam):
+        renders[-1] += 1
+        return real_render(self, T, cam)
+
+    monkeypatch.setattr(SilhouetteMesh, "render", counted)
+    rec = SingleViewRecognizer(db, RecognizerParams(verify=VerifyParams(cost_ratio=1e9, max_renders=budget)),
+                               objects)
+    results = []
+    for _ in range(2):
+        renders.append(0)
+        results.append(rec.recognize(scene.image, camera))
+    assert all(r.verified for r in results) and 0 < renders[0] <= budget and renders[0] == renders[1]
+    a, b = results
+    assert a.objects == b.objects and [c.iou for c in a.candidates] == [c.iou for c in b.candidates]
+    renders.append(0)
+    unbounded = SingleViewRecognizer(db, RecognizerParams(verify=VerifyParams(cost_ratio=1e9, max_renders=10**6)),
+                                     objects).recognize(scene.image, camera)
+    assert unbounded.verified and renders[-1] > budget
+
+
 def test_ties_keep_the_descriptors_choice(look_alikes, camera):
     objects, db = look_alikes
     plain = SingleViewRecognizer(db)
@@ -429,6 +462,8 @@ def test_verify_parameters_are_checked():
         RecognizerParams.from_dict({"verify": {"cost_ratio": 0.5}})
     with pytest.raises(ConfigError, match="verify"):
         RecognizerParams.from_dict({"verify": {"tries": 3}})
+    with pytest.raises(ConfigError, match="max_renders"):
+        RecognizerParams.from_dict({"verify": {"max_renders": 0}})
 
 
 def test_undistorted_mask_follows_the_lens(camera):
@@ -462,6 +497,9 @@ def test_cli_verifies_by_default_and_warns_when_meshes_are_gone(tmp_path, capsys
     lines, err = run()
     assert err == "" and any(line["verified"] for line in lines)
     assert all(line["candidates"][0]["iou"] is not None for line in lines if line["verified"])
+    lines, _ = run("--max-renders", "30")
+    assert any(line["verified"] for line in lines)
+    assert main([*args, "--max-renders", "0"]) == 2
     lines, _ = run("--no-verify")
     assert not any(line["verified"] for line in lines)
     (tmp_path / "box.stl").unlink()
