@@ -35,7 +35,9 @@ def pair_features(p1: np.ndarray, n1: np.ndarray, p2: np.ndarray, n2: np.ndarray
     f3 = np.where(swap, -a2, a1)
     v = np.cross(dp, s)
     v_norm = np.linalg.norm(v, axis=1)
-    ok = (f4 > 0) & (v_norm > 0)
+    # A normal along the line leaves v at rounding level: PCL (float32) finds it exactly 0, where
+    # float64 keeps a denormal remainder that would define the pair in one order and not the other.
+    ok = (f4 > 0) & (v_norm > 1e-12 * f4)
     with np.errstate(invalid="ignore", divide="ignore"):
         v = v / v_norm[:, None]
     w = np.cross(s, v)
