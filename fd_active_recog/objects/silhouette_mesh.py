@@ -84,10 +84,12 @@ class SilhouetteMesh:
         renumber = np.full(len(edges.vertices), -1)
         renumber[other_idx] = np.arange(len(other_idx))
         on_other = renumber[side_edge] >= 0
+        index = np.int32 if max(len(unique), len(welded)) < 2**31 else np.int64  # halves the tables
         return cls(
             unique, welded, closed, normals, offsets, float(np.linalg.norm(unique, axis=1).max(initial=0.0)),
-            edges.vertices[pair_idx], face_of[slots], edges.sense.ravel()[slots].astype(np.int8),
-            edges.vertices[other_idx], renumber[side_edge[on_other]], face_of[on_other],
+            edges.vertices[pair_idx].astype(index), face_of[slots].astype(index),
+            edges.sense.ravel()[slots].astype(np.int8), edges.vertices[other_idx].astype(index),
+            renumber[side_edge[on_other]], face_of[on_other].astype(index),
             edges.sense.ravel()[on_other].astype(np.int8),
         )
 
