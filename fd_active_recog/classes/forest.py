@@ -51,7 +51,7 @@ import numpy as np
 
 from .. import __version__
 from ..errors import ConfigError, DatabaseError
-from ..io.files import save_npz_atomically
+from ..io.files import read_npz_manifest, save_npz_atomically
 
 FORMAT_NAME = "fd_active_recog.classes.forest"
 FORMAT_VERSION = 1
@@ -797,24 +797,8 @@ def load_forest(path: str | Path) -> RandomForest:
         raise ForestFileError(f"forest file not found: {p}")
     try:
         with np.load(p, allow_pickle=False) as npz:
-            if "manifest" not in npz.files:
-                raise ForestFileError(f"{p} is not an fd_active_recog forest (no manifest)")
-            raw = npz["manifest"]
-            if raw.dtype != np.uint8 or raw.ndim != 1:
-                raise ForestFileError(f"{p} is not an fd_active_recog forest (unreadable manifest)")
-            manifest = json.loads(raw.tobytes().decode())
-            if not isinstance(manifest, dict) or manifest.get("format") != FORMAT_NAME:
-                raise ForestFileError(
-                    f"{p} is not an fd_active_recog forest (format {manifest.get('format')!r})"
-                    if isinstance(manifest, dict)
-                    else f"{p} is not an fd_active_recog forest"
-                )
-            version = manifest.get("format_version")
-            if type(version) is not int or version != FORMAT_VERSION:
-                raise ForestFileError(
-                    f"{p} has forest format version {version!r}, this build reads version "
-                    f"{FORMAT_VERSION}: train the forest again"
-                )
+            manifest = read_npz_manifest(npz, p, ForestFileError, "forest", FORMAT_NAME, FORMAT_VERSION,
+                                         "train the forest again")
             missing = [a for a in _ARRAYS if a not in npz.files]
             if missing:
                 raise ForestFileError(f"{p} is incomplete: missing {missing}")

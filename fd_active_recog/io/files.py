@@ -1,7 +1,9 @@
-"""Writing files so that a failed or interrupted write never destroys the previous file."""
+"""Writing files so that a failed or interrupted write never destroys the previous file, and
+reading back the manifest that this package's .npz files carry."""
 
 from __future__ import annotations
 
+import json
 import os
 import stat
 import tempfile
@@ -27,6 +29,26 @@ def save_npz_atomically(path: str | Path, arrays: dict[str, np.ndarray]) -> None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def read_npz_manifest(npz, path: Path, error: type[Exception], kind: str, format_name: str, format_version: int,
+                      remedy: str) -> dict:
+    """The JSON manifest of an open .npz written by this package, checked for presence, format
+    name and version; anything else is an `error` naming the file as not a `kind`. Decoding
+    errors (ValueError) are the caller's to report as corruption."""
+    if "manifest" not in npz.files:
+        raise error(f"{path} is not an fd_active_recog {kind} (no manifest)")
+    raw = npz["manifest"]
+    if raw.dtype != np.uint8 or raw.ndim != 1:
+        raise error(f"{path} is not an fd_active_recog {kind} (unreadable manifest)")
+    manifest = json.loads(raw.tobytes().decode())
+    if not isinstance(manifest, dict) or manifest.get("format") != format_name:
+        raise error(f"{path} is not an fd_active_recog {kind}")
+    version = manifest.get("format_version")
+    if type(version) is not int or version != format_version:
+        raise error(f"{path} has {kind} format version {version!r}, this build reads version {format_version}: "
+                    f"{remedy}")
+    return manifest
 
 
 def _umask() -> int:

@@ -29,7 +29,7 @@ from ..errors import ConfigError, DatabaseError, FdError
 from ..geometry.camera import CameraIntrinsics
 from ..geometry.frames import make_transform
 from ..geometry.viewsphere import ViewSphere, make_view_sphere, view_sphere_for_count
-from ..io.files import save_npz_atomically
+from ..io.files import read_npz_manifest, save_npz_atomically
 from ..objects.models import ObjectModel, load_objects_config
 from .contour import DEFAULT_SAMPLES, contour_from_mask
 from .descriptors import fourier_descriptors, kept_indices, modulus_features, select_K
@@ -187,20 +187,8 @@ def load_database(path: str | Path) -> Database:
         raise DatabaseError(f"database not found: {p} (build one with 'fd-active-recog build-db')")
     try:
         with np.load(p, allow_pickle=False) as npz:
-            if "manifest" not in npz.files:
-                raise DatabaseError(f"{p} is not an fd_active_recog database (no manifest)")
-            raw = npz["manifest"]
-            if not isinstance(raw, np.ndarray) or raw.dtype != np.uint8:
-                raise DatabaseError(f"{p} is not an fd_active_recog database (unreadable manifest)")
-            manifest = json.loads(raw.tobytes().decode())
-            if not isinstance(manifest, dict) or manifest.get("format") != FORMAT_NAME:
-                raise DatabaseError(f"{p} is not an fd_active_recog database")
-            version = manifest.get("format_version")
-            if type(version) is not int or version != FORMAT_VERSION:
-                raise DatabaseError(
-                    f"{p} has database format version {version!r}, this build reads "
-                    f"version {FORMAT_VERSION}: rebuild it with 'fd-active-recog build-db'"
-                )
+            manifest = read_npz_manifest(npz, p, DatabaseError, "database", FORMAT_NAME, FORMAT_VERSION,
+                                         "rebuild it with 'fd-active-recog build-db'")
             depth_settings = _depth_settings(p, manifest)
             wanted = [*ARRAYS, *(DepthViews.array_names(depth_settings) if depth_settings else [])]
             missing = [a for a in wanted if a not in npz.files]

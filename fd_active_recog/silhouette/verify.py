@@ -119,11 +119,9 @@ def silhouette_moments(mask: np.ndarray) -> tuple[float, np.ndarray]:
     elif mask.dtype != np.uint8:
         mask = (mask != 0).astype(np.uint8)  # boundingRect takes 8-bit images only
     # Moments of the bounding box alone: OpenCV's moments cost ten times its bounding box over a
-    # whole frame, and verification takes them of every trial silhouette.
+    # whole frame.
     x, y, w, h = cv2.boundingRect(mask)
-    m = cv2.moments(mask[y : y + h, x : x + w], binaryImage=True)
-    area = float(m["m00"])
-    return area, np.array([m["m10"] + x * area, m["m01"] + y * area]) / max(area, 1.0)
+    return Silhouette(mask.shape, y, x, mask[y : y + h, x : x + w].view(bool)).moments()
 
 
 # Trial rotations of the coarse search, about camera axes: the three axes both ways, and the two
@@ -154,8 +152,8 @@ class MomentMatchedFit:
         cut edge off the border of the observed mask)."""
         self.model, self.camera, self.distance = model, camera, distance
         self.observed = np.asarray(observed, dtype=bool)
-        self.observed_area = int(np.count_nonzero(observed))
-        self.area, self.centroid = silhouette_moments(observed)
+        self.area, self.centroid = silhouette_moments(self.observed)
+        self.observed_area = int(self.area)
         # Moments of a silhouette cut by the border (or of none) say nothing about the pose.
         self.usable = self.area > 0 and not cut_by_border and not touches_border(observed)
         self.renders = 0  # since the last search began
