@@ -14,7 +14,7 @@ from fd_active_recog.silhouette.database import BuildSettings, config_views, set
 from fd_active_recog.silhouette.recognizer import RecognizerParams
 
 ROOT = Path(__file__).resolve().parent.parent
-OBJECT_SETS = ("objects.yaml", "hard_set.yaml", "heldout_set.yaml", "size_set.yaml")
+OBJECT_SETS = ("objects.yaml", "hard_set.yaml", "heldout_set.yaml", "size_set.yaml", "lookalike_set.yaml")
 
 
 def node_defaults(name: str) -> dict:

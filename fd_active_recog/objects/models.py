@@ -107,8 +107,62 @@ def _positive_length(value, what: str, kind: str = "length in metres") -> float:
     return length
 
 
+def _point_list(value, what: str) -> np.ndarray:
+    try:
+        points = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{what} must be a list of [x, y, z] points in metres, got {value!r}") from None
+    if points.ndim != 2 or points.shape[1] != 3 or not np.isfinite(points).all():
+        raise ConfigError(f"{what} must be a list of [x, y, z] points in metres, got {value!r}")
+    return points
+
+
+def _hull(points: np.ndarray) -> trimesh.Trimesh:
+    """The convex hull of points spanning a volume (closed, outward faces)."""
+    centred = points - points.mean(axis=0)
+    if len(points) < 4 or np.linalg.matrix_rank(centred, tol=1e-9) < 3:
+        raise ConfigError("primitive 'hull' needs at least four points that span a volume")
+    return trimesh.convex.convex_hull(points)
+
+
+def _compound(parts) -> trimesh.Trimesh:
+    """Sub-primitives, each moved by its `offset` (metres) after turning by `rotate_deg` (x, y, z
+    Euler angles, degrees); each part is closed, so their union's silhouette is that of their
+    front faces, and parts may touch or overlap."""
+    from scipy.spatial.transform import Rotation
+
+    if not isinstance(parts, list) or not parts:
+        raise ConfigError(f"primitive 'compound' needs a non-empty list of parts, got {parts!r}")
+    meshes = []
+    for k, part in enumerate(parts):
+        if not isinstance(part, dict) or "type" not in part:
+            raise ConfigError(f"compound part {k} must be a mapping with a 'type', got {part!r}")
+        spec = dict(part)
+        kind = spec.pop("type")
+        offset = _point_list([spec.pop("offset", [0.0, 0.0, 0.0])], f"compound part {k} offset")[0]
+        angles = _point_list([spec.pop("rotate_deg", [0.0, 0.0, 0.0])], f"compound part {k} rotate_deg")[0]
+        if kind == "compound":
+            raise ConfigError(f"compound part {k}: parts cannot be compounds themselves")
+        mesh = make_primitive(str(kind), **spec)
+        T = np.eye(4)
+        T[:3, :3] = Rotation.from_euler("xyz", angles, degrees=True).as_matrix()
+        T[:3, 3] = offset
+        meshes.append(mesh.apply_transform(T))
+    return trimesh.util.concatenate(meshes)
+
+
 def make_primitive(kind: str, **dims: float) -> trimesh.Trimesh:
-    """Paper B's primitives (cone, cube, cylinder, triangular prism, sphere), dimensions in metres."""
+    """Paper B's primitives (cone, cube, cylinder, triangular prism, sphere), dimensions in metres,
+    and parts built from them: `hull` (the convex hull of `points`) and `compound` (a list of
+    `parts`, each a primitive with an `offset` and `rotate_deg`)."""
+    if kind == "hull":
+        if set(dims) != {"points"}:
+            raise ConfigError(f"primitive 'hull' takes only 'points', got {sorted(dims)}")
+        return _hull(_point_list(dims["points"], "primitive 'hull' points"))
+    if kind == "compound":
+        if set(dims) != {"parts"}:
+            raise ConfigError(f"primitive 'compound' takes only 'parts', got {sorted(dims)}")
+        return _compound(dims["parts"])
     for key, value in dims.items():
         if key == "extents":
             if not isinstance(value, list | tuple) or len(value) != 3:
@@ -132,7 +186,8 @@ def make_primitive(kind: str, **dims: float) -> trimesh.Trimesh:
             tri = np.array([[0.0, 0.0], [side, 0.0], [side / 2, side * np.sqrt(3) / 2]])
             mesh = trimesh.creation.extrude_triangulation(tri, np.array([[0, 1, 2]]), length)
         else:
-            raise ConfigError(f"unknown primitive {kind!r} (cone, cube, cylinder, triangular_prism, sphere)")
+            raise ConfigError(f"unknown primitive {kind!r} (cone, cube, cylinder, triangular_prism, sphere, hull, "
+                              "compound)")
     except KeyError as exc:
         raise ConfigError(f"primitive {kind!r} needs dimension {exc}") from None
     return mesh

@@ -146,6 +146,45 @@ def test_primitives():
         make_primitive("cone", radius=1)
 
 
+def test_hull_and_compound_primitives_are_closed_and_checked():
+    hull = make_primitive("hull", points=[[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [0, 0, 0.1], [0.02, 0.02, 0.02]])
+    assert hull.is_watertight and hull.volume == pytest.approx(0.1**3 / 6)
+    parts = [{"type": "box", "extents": [0.04, 0.06, 0.04], "offset": [-0.04, 0, 0]},
+             {"type": "cylinder", "radius": 0.01, "height": 0.05, "offset": [0.02, 0, 0], "rotate_deg": [0, 90, 0]}]
+    compound = make_primitive("compound", parts=parts)
+    assert compound.is_watertight and compound.is_winding_consistent and compound.volume > 0
+    # The cylinder turned onto x: the compound spans from the box's far face to the cylinder's end.
+    assert compound.bounds[:, 0] == pytest.approx([-0.06, 0.045])
+    for kind, dims, match in [
+        ("hull", {"points": [[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]]}, "span a volume"),
+        ("hull", {"points": [[0, 0], [1, 0]]}, "points"),
+        ("hull", {"points": "corners"}, "points"),
+        ("hull", {"points": [[0, 0, 0]], "size": 1}, "only 'points'"),
+        ("compound", {"parts": []}, "non-empty list"),
+        ("compound", {"parts": [{"extents": [1, 1, 1]}]}, "type"),
+        ("compound", {"parts": [{"type": "compound", "parts": parts}]}, "cannot be compounds"),
+        ("compound", {"parts": [{"type": "box", "size": 0.1, "offset": [0, 0]}]}, "offset"),
+        ("compound", {"parts": [{"type": "box", "size": -0.1}]}, "positive"),
+    ]:
+        with pytest.raises(ConfigError, match=match):
+            make_primitive(kind, **dims)
+
+
+def test_lookalike_pairs_are_closed_and_differ_only_by_their_feature():
+    from fd_active_recog.objects.models import load_objects_config
+    from fd_active_recog.paths import installed_config
+
+    models = {m.name: m for m in load_objects_config(installed_config("lookalike_set.yaml"))[0]}
+    # (plain, variant, volume of the feature: a groove, a slot, a chamfer, a tab added)
+    features = [("block", "block_groove", 0.014 * 0.06 * 0.012), ("bar", "bar_slot", 0.008 * 0.04 * 0.02),
+                ("plate", "plate_chamfer", 0.015**2 / 2 * 0.08), ("bracket", "bracket_tab", -0.012**2 * 0.008)]
+    for plain, variant, volume in features:
+        a, b = models[plain], models[variant]
+        assert a.closed and b.closed, (plain, variant)
+        np.testing.assert_allclose(a.extents, b.extents, atol=1e-9)
+        assert a.trimesh().volume - b.trimesh().volume == pytest.approx(volume, rel=0.05), variant
+
+
 def test_bad_meshes(tmp_path):
     with pytest.raises(MeshError, match="not found"):
         load_mesh_model(tmp_path / "missing.obj")
