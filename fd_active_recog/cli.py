@@ -13,7 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .active.nbv import PlannerKind
+from .active.nbv import ONLINE_PLANNERS, PlannerKind
 from .arguments import (
     RECORD_HELP,
     OneLineParser,
@@ -564,7 +564,7 @@ def build_parser() -> argparse.ArgumentParser:
     bn.add_argument("bag")
     bn.add_argument("--db", required=True)
     bn.add_argument("--params", help="active-recognition parameter YAML")
-    bn.add_argument("--planner", choices=list(PlannerKind), default=PlannerKind.NBV)
+    bn.add_argument("--planner", choices=list(ONLINE_PLANNERS), default=PlannerKind.NBV)
     bn.add_argument("--image-topic", default="camera/image_raw")
     bn.add_argument("--pose-topic", default="camera/pose")
     bn.add_argument("--info-topic", default="camera/camera_info")
@@ -596,7 +596,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--views", type=positive_int, default=320)
     d.add_argument("--object", help="object to place (default: a random default object)")
     d.add_argument("--seed", type=nonnegative_int, default=0, help="object choice, placement and noise")
-    d.add_argument("--planner", choices=list(PlannerKind), default=PlannerKind.NBV)
+    d.add_argument("--planner", choices=list(ONLINE_PLANNERS), default=PlannerKind.NBV)
     d.add_argument("--picture", help="where to write the episode picture (default: the cache folder)")
     d.add_argument("--offline", action="store_true", help="offline episodes with the virtual camera, no ROS")
     d.add_argument("--count", type=positive_int, default=19, help="episodes with --offline")

@@ -17,7 +17,7 @@ from ..geometry.camera import CameraIntrinsics
 from ..geometry.frames import make_transform, own_from_centred
 from ..objects.models import ObjectModel
 from ..timing import Timer
-from .cue import Catalogue, Cue, Proposal, View
+from .cue import Catalogue, Cue, Hypothesis, Proposal, View
 from .hypotheses import HypothesisParams, HypothesisTracker
 from .nbv import Plan, Planner, PlannerKind, PlannerParams, Reachability, camera_pose
 from .stop_reasons import SETTLING, StopReason
@@ -143,6 +143,14 @@ class Engine:
         self.stop_reason: StopReason | None = None
         self.seen: list[tuple[View, Proposal]] = []  # the views some cue could use, with the first cue's proposal
         self._result: Result | None = None
+
+    def set_truth(self, object_name: str, T_world_centred: np.ndarray) -> None:
+        """The episode's ground truth, for the oracle planner (offline episodes only; after `reset`)."""
+        names = list(self.catalogue.object_names)
+        if object_name not in names:
+            raise ConfigError(f"the true object {object_name!r} is not in the database")
+        self.planner.set_truth(Hypothesis(names.index(object_name), object_name, T_world_centred[:3, :3].copy(),
+                                          T_world_centred[:3, 3].copy()))
 
     @property
     def done(self) -> bool:

@@ -180,6 +180,7 @@ def run_episode(engine: Engine, vcam: VirtualCamera, start_direction: np.ndarray
     t0 = time.perf_counter()
     engine.reset()
     truth = vcam.truth
+    engine.set_truth(truth.model.name, truth.T_world_centred)  # read by the oracle planner only
     T = camera_pose(truth.T_world_centred[:3, 3], start_direction, engine.reachability.distance)
     while True:
         image, depth, T_taken = vcam.capture_with_depth(T)

@@ -172,6 +172,13 @@ class PlannerKind(StrEnum):
     NBV = "nbv"  # the view of highest energy (18)
     RANDOM = "random"  # a random reachable view (baseline)
     FIXED = "fixed"  # scan order: the reachable view farthest from every view seen (baseline)
+    # The view that best separates the truth from the strongest wrong hypothesis alive; it reads
+    # the ground truth, so it serves offline episodes and benchmarks only, as a floor.
+    ORACLE = "oracle"
+
+
+# The planners that work without ground truth: the ROS node, bags and the demo offer these.
+ONLINE_PLANNERS = tuple(k for k in PlannerKind if k != PlannerKind.ORACLE)
 
 
 class Planner:
@@ -192,6 +199,11 @@ class Planner:
         self.reachability = reachability
         self.params = params
         self.rng = np.random.default_rng(seed)
+        self.truth: Hypothesis | None = None  # the oracle's ground truth (see set_truth)
+
+    def set_truth(self, truth: Hypothesis) -> None:
+        """The true object and pose of the episode, as a hypothesis; read by the oracle only."""
+        self.truth = truth
 
     def candidates(self, visited: list[np.ndarray]) -> np.ndarray:
         """Indices of reachable viewpoints not too close to one already visited."""
@@ -221,13 +233,37 @@ class Planner:
         energies = np.full(len(self.directions), -1.0)
         energies[cand] = E
         pick = self._baseline_pick(cand, visited, current)
+        if pick is None and self.kind == PlannerKind.ORACLE:
+            pick = self._oracle_pick(tracker, leaders, cand, current)
         if pick is None:
-            near = np.nonzero(E >= E.max() * (1.0 - self.params.tie_tolerance))[0]
-            # Among near-equal energies, the shortest camera move.
-            pick = int(cand[near[np.argmax(self.directions[cand[near]] @ current)]])
+            pick = self._nearest_of_best(cand, E, current)
         energy = float(energies[pick])
         ms = (time.perf_counter() - t0) * 1e3
         return Plan(self.directions[pick].copy(), energy, energies, len(cand), ms, separable_pairs=separable)
+
+    def _nearest_of_best(self, cand: np.ndarray, E: np.ndarray, current: np.ndarray) -> int:
+        """Among the candidates whose energy is near the best (`tie_tolerance`), the shortest camera move."""
+        near = np.nonzero(E >= E.max() * (1.0 - self.params.tie_tolerance))[0]
+        return int(cand[near[np.argmax(self.directions[cand[near]] @ current)]])
+
+    def _oracle_pick(self, tracker: HypothesisTracker, hyps: list[Hypothesis], cand: np.ndarray,
+                     current: np.ndarray) -> int | None:
+        """The candidate that best separates the truth from the strongest wrong hypothesis: the
+        best-ranked one of another object, or of the true object at a pose no closer than the
+        hypothesis classes' `pose_class_deg` that some candidate view tells from the truth. None
+        when no wrong hypothesis is left (the plain rule then chooses)."""
+        if self.truth is None:
+            raise ConfigError("the oracle planner needs the episode's ground truth (simulate and benchmarks only)")
+        if not hyps:
+            return None
+        E = tracker.pair_energy([self.truth, *hyps], self.directions[cand])[0, 1:]  # (H, V)
+        cos_limit = np.cos(np.radians(tracker.params.pose_class_deg))
+        for h, energy in zip(hyps, E, strict=True):
+            same_pose = h.object_index == self.truth.object_index and \
+                (np.trace(h.R_world_obj.T @ self.truth.R_world_obj) - 1.0) / 2.0 > cos_limit
+            if not same_pose and energy.max() > self.params.min_energy:
+                return self._nearest_of_best(cand, energy, current)
+        return None
 
     def _baseline_pick(self, cand: np.ndarray, visited: list[np.ndarray], current: np.ndarray) -> int | None:
         """The random or fixed-order choice among candidate views; None for `nbv`."""

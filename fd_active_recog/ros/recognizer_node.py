@@ -20,7 +20,7 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..active.engine import Engine, result_document
-from ..active.nbv import PlannerKind
+from ..active.nbv import ONLINE_PLANNERS, PlannerKind
 from ..active.stop_reasons import StopReason
 from ..config import non_negative, positive
 from ..errors import ConfigError, FdError
@@ -74,7 +74,7 @@ class ShutdownError(EpisodeError):
 PARAMETERS = {
     "database": Param("", description="database file from fd-active-recog build-db"),
     "params_file": Param("", description="active-recognition parameter YAML (config/active.yaml)"),
-    "planner": Param(str(PlannerKind.NBV), lambda v: v in set(PlannerKind), "one of " + ", ".join(PlannerKind)),
+    "planner": Param(str(PlannerKind.NBV), lambda v: v in ONLINE_PLANNERS, "one of " + ", ".join(ONLINE_PLANNERS)),
     "seed": Param(0, lambda v: v >= 0, "an integer >= 0"),
     "world_frame": Param("world", bool, "a frame name"),
     "image_timeout": Param(5.0, positive, "positive (seconds)", "s to wait for the first (image, pose) pair"),

@@ -102,6 +102,42 @@ def test_an_ambiguous_pair_is_resolved_by_the_planned_view(active_db, active_mod
     assert costs[1] + 10 < costs[0]
 
 
+def test_the_oracle_separates_the_truth_from_the_strongest_wrong_hypothesis(active_db):
+    names = active_db.object_names
+    sphere = view_sphere_for_count(320)
+    # The truth is the cylinder, axis along world z; alive: a sphere (best ranked) and the
+    # cylinder itself (the true pose, never the pair to separate).
+    truth = Hypothesis(names.index("cylinder"), "cylinder", np.eye(3), np.zeros(3))
+    hyps = [Hypothesis(names.index("sphere"), "sphere", np.eye(3), np.zeros(3)),
+            Hypothesis(names.index("cylinder"), "cylinder", np.eye(3), np.zeros(3))]
+    reach = Reachability(elevation_min_deg=-90, elevation_max_deg=90, azimuth_min_deg=-90, azimuth_max_deg=90)
+    oracle = Planner("oracle", sphere, reach)
+    current = np.array([0.0, 0.0, 1.0])  # end-on: both are discs
+    with pytest.raises(ConfigError, match="ground truth"):
+        oracle.plan(tracker_with(active_db, hyps), [current], current)
+    oracle.set_truth(truth)
+    plan = oracle.plan(tracker_with(active_db, hyps), [current], current)
+    assert reach.mask(plan.direction[None])[0]  # never an unreachable view
+    cand = oracle.candidates([current])
+    pair = tracker_with(active_db, hyps).pair_energy([truth, hyps[0]], sphere.directions[cand])[0, 1]
+    picked = int(np.argmax(sphere.directions[cand] @ plan.direction))
+    assert pair[picked] >= (1 - oracle.params.tie_tolerance) * pair.max() > 0  # the pair's best view, up to ties
+    assert abs(plan.direction[2]) < 0.9  # not end-on, where a cylinder is a disc
+    # With no wrong hypothesis left it chooses as nbv does.
+    alone = tracker_with(active_db, hyps[1:])
+    nbv = Planner("nbv", sphere, reach)
+    np.testing.assert_array_equal(oracle.plan(alone, [current], current).direction,
+                                  nbv.plan(alone, [current], current).direction)
+
+
+def test_the_oracle_is_offered_offline_only():
+    from fd_active_recog.active.nbv import ONLINE_PLANNERS
+    from fd_active_recog.cli import main
+
+    assert PlannerKind.ORACLE not in ONLINE_PLANNERS and set(ONLINE_PLANNERS) | {PlannerKind.ORACLE} == set(PlannerKind)
+    assert main(["demo", "--planner", "oracle"]) == 2
+
+
 def test_the_confirming_view_is_reachable_and_at_the_set_angle():
     sphere = view_sphere_for_count(320)
     reach = Reachability(elevation_min_deg=10, elevation_max_deg=85)
