@@ -175,9 +175,9 @@ def test_lookalike_pairs_are_closed_and_differ_only_by_their_feature():
     from fd_active_recog.paths import installed_config
 
     models = {m.name: m for m in load_objects_config(installed_config("lookalike_set.yaml"))[0]}
-    # (plain, variant, volume of the feature: a groove, a slot, a chamfer, a tab added)
-    features = [("block", "block_groove", 0.014 * 0.06 * 0.012), ("bar", "bar_slot", 0.008 * 0.04 * 0.02),
-                ("plate", "plate_chamfer", 0.015**2 / 2 * 0.08), ("bracket", "bracket_tab", -0.012**2 * 0.008)]
+    # (plain, variant, volume of the feature: a groove, a slot in a square bar, a slot in a rod)
+    features = [("block", "block_groove", 0.008 * 0.06 * 0.03), ("bar", "bar_fork", 0.008 * 0.04 * 0.05),
+                ("rod", "rod_fork", 0.008 * 0.04 * 0.05)]
     for plain, variant, volume in features:
         a, b = models[plain], models[variant]
         assert a.closed and b.closed, (plain, variant)
