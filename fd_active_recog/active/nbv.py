@@ -18,7 +18,7 @@ from scipy.spatial.transform import Rotation
 
 from ..config import params_from_mapping
 from ..errors import ConfigError
-from ..geometry.frames import look_at_rotation, make_transform
+from ..geometry.frames import look_at_rotation, make_transform, rotation_angle_deg
 from ..geometry.viewsphere import ViewSphere
 from .cue import Hypothesis
 from .hypotheses import HypothesisTracker
@@ -257,10 +257,9 @@ class Planner:
         if not hyps:
             return None
         E = tracker.pair_energy([self.truth, *hyps], self.directions[cand])[0, 1:]  # (H, V)
-        cos_limit = np.cos(np.radians(tracker.params.pose_class_deg))
         for h, energy in zip(hyps, E, strict=True):
             same_pose = h.object_index == self.truth.object_index and \
-                (np.trace(h.R_world_obj.T @ self.truth.R_world_obj) - 1.0) / 2.0 > cos_limit
+                rotation_angle_deg(h.R_world_obj, self.truth.R_world_obj) < tracker.params.pose_class_deg
             if not same_pose and energy.max() > self.params.min_energy:
                 return self._nearest_of_best(cand, energy, current)
         return None

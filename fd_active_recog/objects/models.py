@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
+from scipy.spatial.transform import Rotation
 
 from ..config import read_yaml
 from ..errors import ConfigError, DatabaseError, FdError, MeshError
@@ -129,8 +130,6 @@ def _compound(parts) -> trimesh.Trimesh:
     """Sub-primitives, each moved by its `offset` (metres) after turning by `rotate_deg` (x, y, z
     Euler angles, degrees); each part is closed, so their union's silhouette is that of their
     front faces, and parts may touch or overlap."""
-    from scipy.spatial.transform import Rotation
-
     if not isinstance(parts, list) or not parts:
         raise ConfigError(f"primitive 'compound' needs a non-empty list of parts, got {parts!r}")
     meshes = []

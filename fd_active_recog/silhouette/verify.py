@@ -121,7 +121,7 @@ def silhouette_moments(mask: np.ndarray) -> tuple[float, np.ndarray]:
     # Moments of the bounding box alone: OpenCV's moments cost ten times its bounding box over a
     # whole frame.
     x, y, w, h = cv2.boundingRect(mask)
-    return Silhouette(mask.shape, y, x, mask[y : y + h, x : x + w].view(bool)).moments()
+    return Silhouette(mask.shape, y, x, mask[y : y + h, x : x + w] != 0).moments()
 
 
 # Trial rotations of the coarse search, about camera axes: the three axes both ways, and the two
