@@ -13,6 +13,7 @@ active:
     max_pairs_hypotheses: 12
     min_energy: 1.0e-4        # pairs never separated by more from a reachable view are ignored
     confirm_angle_deg: 60.0   # the confirming view: this far from the last one
+    move_overhead_m: 0.25     # a move's fixed cost as metres of travel: among the near-best, most energy per (travel + this)
   hypotheses:
     sigma_f: 0.01             # fine residual worth one unit of cost
     sigma_scale: 0.08         # relative scale misfit worth one unit

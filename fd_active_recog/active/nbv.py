@@ -164,6 +164,15 @@ class PlannerParams:
     max_pairs_hypotheses: int = 12  # only the best hypotheses' classes enter (16)-(17)
     min_energy: float = 1e-4  # pairs never separated by more than this from a reachable view are ignored
     confirm_angle_deg: float = 60.0  # a confirming view (see ActiveParams.min_views) this far from the last
+    # What any move costs besides its travel (settling, a new image), as metres of camera travel:
+    # among near-equal energies the view of most energy per (travel + overhead) is taken.
+    move_overhead_m: float = 0.25
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.tie_tolerance < 1:
+            raise ConfigError(f"planner.tie_tolerance must be in [0, 1), got {self.tie_tolerance}")
+        if not self.move_overhead_m > 0:
+            raise ConfigError(f"planner.move_overhead_m must be positive, got {self.move_overhead_m}")
 
 
 class PlannerKind(StrEnum):
@@ -242,9 +251,14 @@ class Planner:
         return Plan(self.directions[pick].copy(), energy, energies, len(cand), ms, separable_pairs=separable)
 
     def _nearest_of_best(self, cand: np.ndarray, E: np.ndarray, current: np.ndarray) -> int:
-        """Among the candidates whose energy is near the best (`tie_tolerance`), the shortest camera move."""
+        """Among the candidates whose energy is near the best (`tie_tolerance`), the one of most
+        energy per unit of move cost: the optical centre's travel on the viewing sphere plus
+        `move_overhead_m`. Where every energy is zero, the shortest move."""
         near = np.nonzero(E >= E.max() * (1.0 - self.params.tie_tolerance))[0]
-        return int(cand[near[np.argmax(self.directions[cand[near]] @ current)]])
+        angle = np.arccos(np.clip(self.directions[cand[near]] @ current, -1.0, 1.0))
+        travel = self.reachability.distance * angle
+        value = E[near] / (travel + self.params.move_overhead_m) if E.max() > 0 else -travel
+        return int(cand[near[np.argmax(value)]])
 
     def _oracle_pick(self, tracker: HypothesisTracker, hyps: list[Hypothesis], cand: np.ndarray,
                      current: np.ndarray) -> int | None:

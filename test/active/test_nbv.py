@@ -158,6 +158,24 @@ def test_camera_pose_looks_at_the_centre():
     np.testing.assert_allclose(look_at_rotation(np.array([0, 0, -1.0])), T[:3, :3], atol=1e-12)
 
 
+def test_the_move_cost_decides_between_near_equal_views():
+    sphere = view_sphere_for_count(80)
+    reach = Reachability(elevation_min_deg=-90, elevation_max_deg=90)
+    current = sphere.directions[0]
+    order = np.argsort(-(sphere.directions @ current))
+    near, far = order[1], order[-1]  # the next viewpoint, and the opposite one
+    cand = np.array([near, far])
+    E = np.array([0.95, 1.0])  # within the 10 % tie tolerance of each other
+    cheap = Planner("nbv", sphere, reach, PlannerParams(move_overhead_m=0.05))
+    costly = Planner("nbv", sphere, reach, PlannerParams(move_overhead_m=100.0))
+    assert cheap._nearest_of_best(cand, E, current) == near  # a short move wins when moves are cheap
+    assert costly._nearest_of_best(cand, E, current) == far  # the energy wins when every move costs alike
+    assert cheap._nearest_of_best(cand, np.array([0.5, 1.0]), current) == far  # no tie: the energy decides
+    assert cheap._nearest_of_best(cand, np.zeros(2), current) == near  # nothing to gain: the shortest move
+    with pytest.raises(ConfigError, match="move_overhead_m"):
+        PlannerParams(move_overhead_m=0)
+
+
 def test_planner_parameters_are_checked():
     with pytest.raises(ConfigError):
         Reachability(elevation_min_deg=50, elevation_max_deg=10)
