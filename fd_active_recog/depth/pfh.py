@@ -37,7 +37,9 @@ def pair_features(p1: np.ndarray, n1: np.ndarray, p2: np.ndarray, n2: np.ndarray
     v_norm = np.linalg.norm(v, axis=1)
     # A normal along the line leaves v at rounding level: PCL (float32) finds it exactly 0, where
     # float64 keeps a denormal remainder that would define the pair in one order and not the other.
-    ok = (f4 > 0) & (v_norm > 1e-12 * f4)
+    # Points closer than sqrt(float64 tiny) square to subnormals, and their norm loses its
+    # precision (cosines past 1); PCL's float32 finds them coincident long before.
+    ok = (f4 > np.sqrt(np.finfo(np.float64).tiny)) & (v_norm > 1e-12 * f4)
     with np.errstate(invalid="ignore", divide="ignore"):
         v = v / v_norm[:, None]
     w = np.cross(s, v)
