@@ -32,10 +32,10 @@ setup(
         (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.xml")),
         (f"share/{PACKAGE}/sim/urdf", glob("sim/urdf/*.urdf")),
     ],
-    install_requires=["setuptools", "numpy", "scipy", "opencv-python-headless", "trimesh", "pycollada", "pyrender",
-                      "pybullet", "rosbags", "PyYAML", "tqdm"],
+    install_requires=["setuptools", "numpy", "scipy", "numba", "opencv-python-headless", "trimesh", "pycollada",
+                      "pyrender", "pybullet", "rosbags", "PyYAML", "tqdm"],
     extras_require={"test": ["pytest", "hypothesis"]},
-    zip_safe=True,
+    zip_safe=False,  # numba caches the compiled renderer beside its source (objects/outline_kernel.py)
     maintainer="fd_active_recog developers",
     maintainer_email="dev@fd-active-recog.invalid",
     description="Active 3D object recognition with Fourier descriptors and next-best-view planning.",

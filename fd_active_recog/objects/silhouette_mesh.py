@@ -5,7 +5,9 @@ before it finds the chain's live edges. Whether a face is turned to the camera d
 the projection: its projected signed area has the sign of det(A, B, C) = n . A in the camera
 frame, with n = (B - A) x (C - A), which in the mesh's own frame is n . A - n . c for the
 camera centre c. So a render evaluates one plane equation per face, finds the live edges (the
-outline and the folds) from the faces on either side, and projects only their end points.
+outline and the folds) from the faces on either side, and scans them in `outline_kernel`,
+compiled: the folds of a rough scan make thousands of live edges, too many small steps for
+numpy's whole-array operations.
 Vertices are welded first: a triangle soup (an STL file) would otherwise make every side of
 every face a live edge.
 
@@ -17,12 +19,12 @@ rasteriser, which drops such faces.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
 
 from ..geometry.camera import CameraIntrinsics
-from .render import NEAR_PLANE, MeshEdges, Silhouette, _scan_outline, rasterize_silhouette_cropped
+from .outline_kernel import render_outline
+from .render import NEAR_PLANE, MeshEdges, Silhouette, rasterize_silhouette_cropped
 
 # A face whose plane passes within this fraction of the scene's size of the camera centre is
 # seen edge-on; its sign is rounding, and it takes no part in the chain.
@@ -46,11 +48,6 @@ class SilhouetteMesh:
     other_edge: np.ndarray  # (I,) incidences on those edges: which edge (index into other_ends) ...
     other_face: np.ndarray  # (I,) ... which face ...
     other_sense: np.ndarray  # (I,) ... and its sense
-
-    @cached_property
-    def columns(self) -> np.ndarray:
-        """The vertices as a (3, V) array."""
-        return np.ascontiguousarray(self.vertices.T)
 
     @classmethod
     def of(cls, vertices: np.ndarray, faces: np.ndarray, closed: bool | None = None) -> SilhouetteMesh:
@@ -103,26 +100,10 @@ class SilhouetteMesh:
             # Some vertex may lie behind the near plane: the general rasteriser leaves those faces out.
             return rasterize_silhouette_cropped(self.vertices @ R.T + t, self.faces, camera, self.closed)
         centre = -R.T @ t  # the camera centre in the mesh's frame
-        side = self.offsets - self.normals @ centre
         tolerance = EDGE_ON * (float(np.linalg.norm(centre)) + self.radius) ** 3
-        orientation = (side > tolerance).astype(np.int8) - (side < -tolerance).astype(np.int8)
-        if self.closed:
-            orientation = np.minimum(orientation, 0)  # front faces have negative projected area
-        o = orientation[self.pair_faces]
-        pair_weight = self.pair_sense[:, 0] * o[:, 0] + self.pair_sense[:, 1] * o[:, 1]
-        live_pairs = np.nonzero(pair_weight)[0]
-        ends = self.pair_ends[live_pairs]
-        weight = pair_weight[live_pairs].astype(np.float64)
-        if len(self.other_ends):
-            other_weight = np.bincount(self.other_edge, self.other_sense * orientation[self.other_face],
-                                       minlength=len(self.other_ends))
-            live_other = np.nonzero(np.rint(other_weight))[0]
-            ends = np.concatenate([ends, self.other_ends[live_other]])
-            weight = np.concatenate([weight, np.rint(other_weight[live_other])])
-        if len(ends) == 0:
-            return Silhouette.empty(shape)
-        # All vertices at once, in columns: a fancy-indexed (N, 3) product costs several times more.
-        X = R @ self.columns + t[:, None]
-        u = camera.fx * X[0] / X[2] + camera.cx
-        v = camera.fy * X[1] / X[2] + camera.cy
-        return _scan_outline(u[ends], v[ends], weight, shape)
+        row, col, crop = render_outline(
+            self.normals, self.offsets, self.pair_faces, self.pair_sense, self.pair_ends, self.other_ends,
+            self.other_edge, self.other_face, self.other_sense, self.vertices, self.closed,
+            np.ascontiguousarray(R, dtype=np.float64), np.ascontiguousarray(t, dtype=np.float64),
+            float(camera.fx), float(camera.fy), float(camera.cx), float(camera.cy), shape[0], shape[1], tolerance)
+        return Silhouette(shape, row, col, crop)
