@@ -32,8 +32,8 @@ setup(
         (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.xml")),
         (f"share/{PACKAGE}/sim/urdf", glob("sim/urdf/*.urdf")),
     ],
-    install_requires=["setuptools", "numpy", "scipy", "numba", "opencv-python-headless", "trimesh", "pycollada",
-                      "pyrender", "pybullet", "rosbags", "PyYAML", "tqdm"],
+    install_requires=["setuptools", "numpy", "scipy", "numba", "fast-simplification", "opencv-python-headless",
+                      "trimesh", "pycollada", "pyrender", "pybullet", "rosbags", "PyYAML", "tqdm"],
     extras_require={"test": ["pytest", "hypothesis"]},
     zip_safe=False,  # numba caches the compiled renderer beside its source (objects/outline_kernel.py)
     maintainer="fd_active_recog developers",

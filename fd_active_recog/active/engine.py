@@ -125,6 +125,9 @@ class Engine:
         self.catalogue = catalogue
         self.cues = list(cues)
         self.models = models  # meshes in catalogue order (None where missing), for the final pose refinement
+        for m in models or []:
+            if m is not None:
+                m.prepare_renders()
         self.params = params
         self.sphere = catalogue.sphere
         self.planner_kind = planner

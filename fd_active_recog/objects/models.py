@@ -61,6 +61,11 @@ class ObjectModel:
         """The centred mesh prepared for silhouette renders (welded, edges indexed), built once."""
         return SilhouetteMesh.of(self.vertices, self.faces, True if self.closed else None)
 
+    def prepare_renders(self) -> None:
+        """Build the silhouette mesh and its search copy now (up to about a second at 80k faces),
+        so that no recognition step pays for them."""
+        _ = self.silhouette_mesh.search_mesh
+
     def trimesh(self) -> trimesh.Trimesh:
         """The centred mesh as a trimesh object."""
         return trimesh.Trimesh(self.vertices, self.faces, process=False)

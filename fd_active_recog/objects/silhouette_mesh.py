@@ -14,21 +14,41 @@ every face a live edge.
 Renders agree with `rasterize_silhouette` pixel for pixel (tests check it) except at pixel
 centres on an edge-on face. A pose that puts a vertex behind the near plane takes the general
 rasteriser, which drops such faces.
+
+The live edges of a rough scan are mostly folds inside the outline, a third of all edges on the
+benchmark's noisy meshes, so even a compiled render costs in proportion to the face count. Pose
+searches therefore run on `search_mesh`, a decimated copy whose silhouettes were checked against
+the full mesh's, and the overlaps that decide anything are rendered from the full mesh.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from ..geometry.camera import CameraIntrinsics
+from ..geometry.frames import look_at_rotation, make_transform
+from ..geometry.viewsphere import make_view_sphere
 from .outline_kernel import render_outline
 from .render import NEAR_PLANE, MeshEdges, Silhouette, rasterize_silhouette_cropped
 
 # A face whose plane passes within this fraction of the scene's size of the camera centre is
 # seen edge-on; its sign is rounding, and it takes no part in the chain.
 EDGE_ON = 1e-12
+
+# A mesh of more faces than this gets a decimated copy for pose searches (`search_mesh`), tried at
+# each of SEARCH_COPY_FACES in turn. A copy is taken when its silhouettes overlap the full mesh's
+# by at least SEARCH_COPY_MIN_IOU from each of the 20 directions of an icosahedron's faces, the
+# bounding sphere 200 pixels in radius (the overlap of two outlines a fixed distance apart hardly
+# depends on the scale, and a large one makes pixel rounding small).
+SEARCH_COPY_MIN_FACES = 8000
+SEARCH_COPY_FACES = (2000, 4000, 8000, 16000)
+SEARCH_COPY_MIN_IOU = 0.98
+# The decimator's aggressiveness (fast-simplification's `agg`, 0-10): 3 kept the outline better
+# than its default 7 on rough scans.
+SEARCH_COPY_AGGRESSIVENESS = 3
 
 
 @dataclass(frozen=True)
@@ -89,6 +109,33 @@ class SilhouetteMesh:
             renumber[side_edge[on_other]], face_of[on_other].astype(index),
             edges.sense.ravel()[on_other].astype(np.int8),
         )
+
+    @cached_property
+    def search_mesh(self) -> SilhouetteMesh:
+        """A copy with fewer faces whose silhouettes pass the check above, else this mesh itself."""
+        if len(self.faces) <= SEARCH_COPY_MIN_FACES or self.radius == 0:
+            return self
+        import fast_simplification
+
+        probe = CameraIntrinsics(512, 512, 800.0, 800.0, 255.5, 255.5)  # the sphere 200 px at 4 radii
+        rotations = look_at_rotation(-make_view_sphere(0).directions)
+        poses = [make_transform(R.T, [0.0, 0.0, 4.0 * self.radius]) for R in rotations]
+        full = [self.render(T, probe) for T in poses]
+        copy = self
+        # From the most faces down, each copy decimated from the one before (so that an 80k mesh
+        # is decimated once), and checked against the full mesh; the last copy that passes is taken.
+        for target in sorted(SEARCH_COPY_FACES, reverse=True):
+            if 2 * target > len(self.faces):
+                continue
+            v, f = fast_simplification.simplify(copy.vertices, copy.faces.astype(np.int32),
+                                                1 - target / len(copy.faces), agg=SEARCH_COPY_AGGRESSIVENESS)
+            if 2 * len(f) > len(self.faces):
+                break  # the decimator cannot even halve it (many small bodies, non-manifold edges)
+            smaller = SilhouetteMesh.of(v, f, None)
+            if min(smaller.render(T, probe).iou(s) for T, s in zip(poses, full, strict=True)) < SEARCH_COPY_MIN_IOU:
+                break
+            copy = smaller
+        return copy
 
     def render(self, T_cam_mesh: np.ndarray, camera: CameraIntrinsics) -> Silhouette:
         """The silhouette of the mesh placed at T_cam_mesh (same rules as `rasterize_silhouette`)."""

@@ -180,10 +180,9 @@ class SingleViewRecognizer:
             raise ConfigError("the models given for verification are not the database's objects in its order")
         self.models = models
         if models is not None and params.verify.enabled:
-            # Each mesh is prepared for renders now (up to 0.1 s at 80k faces), not in a verified view's time.
             for m in models:
                 if m is not None:
-                    _ = m.silhouette_mesh
+                    m.prepare_renders()  # now, not in a verified view's time
         # Verified views are searched again over the whole database, with twice the views per
         # object: the clusters and the per-object cap of the quick search now and then leave out
         # the true object, which no fit can then bring back.

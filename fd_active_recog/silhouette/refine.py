@@ -62,7 +62,8 @@ def refine_pose(
     distance: float | None = None,
 ) -> tuple[np.ndarray, float, float]:
     """(refined pose, IoU before, IoU after): coordinate pattern search over rotation about the
-    object centre and translation, halving the steps when no move improves.
+    object centre and translation, halving the steps when no move improves. The search renders
+    `mesh.search_mesh`; both overlaps returned are the full mesh's.
 
     A known `distance` from the first view's camera to the object centre (the size cue) is held:
     every trial pose is moved back onto that sphere, so the search cannot trade size for depth.
@@ -78,10 +79,16 @@ def refine_pose(
 
     rot = np.radians(params.rotation_step_deg)
     start = place(T_world_centred.copy())
-    before = mean_iou(mesh, start, views)
-    best_T, best = pattern_search(start, before, 12, move, lambda T: mean_iou(mesh, T, views),
+    search = mesh.search_mesh
+    before = mean_iou(search, start, views)
+    best_T, best = pattern_search(start, before, 12, move, lambda T: mean_iou(search, T, views),
                                   params.levels, params.max_evaluations - 1)
-    return best_T, before, best
+    if search is mesh:
+        return best_T, before, best
+    # The search ran on the decimated copy; the full mesh's overlaps decide, and the start stays
+    # where the copy's optimum is no better on the full mesh.
+    before, best = mean_iou(mesh, start, views), mean_iou(mesh, best_T, views)
+    return (best_T, before, best) if best >= before else (start, before, before)
 
 
 def pattern_search(

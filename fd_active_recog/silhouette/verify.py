@@ -162,7 +162,7 @@ class MomentMatchedFit:
     def _silhouette(self, T_cam_centred: np.ndarray) -> Silhouette:
         self.renders += 1
         self.total_renders += 1
-        return self.model.silhouette_mesh.render(T_cam_centred, self.camera)
+        return self.model.silhouette_mesh.search_mesh.render(T_cam_centred, self.camera)
 
     def matched(self, T_cam_centred: np.ndarray) -> np.ndarray:
         """The pose moved so that its silhouette's centroid (and area, unless the distance is
@@ -326,16 +326,21 @@ def fit_objects(
     coarse.sort(key=lambda f: -f.iou)
     finalists = coarse[: params.finalists] if params.fine_levels else []
     fine_budget = RenderBudget(fine_reserve + max(budget.left, 0))
-    fitted = []
+    fitted, unrefined = [], coarse[len(finalists):]
     for n, fit in enumerate(finalists):
         renders = fine_budget.allot(len(finalists) - n, params.max_evaluations)
         if renders < MIN_FIT_RENDERS:
-            fitted.append(fit)
+            unrefined.append(fit)
             continue
         T, iou = six_dof(models[fit.object_index], fit.T_cam_obj, params.coarse_levels, params.fine_levels, renders)
         fine_budget.spend(renders)
-        fitted.append(Fit(fit.object_index, fit.start, iou, T))
-    ranked = sorted(fitted + coarse[len(finalists):], key=lambda f: -f.iou)
+        fitted.append(Fit(fit.object_index, fit.start, iou, T))  # the full mesh's overlap (refine_pose)
+    for f in unrefined:
+        # The coarse searches rendered the decimated copy of a large mesh; the full mesh's overlap ranks.
+        mesh = models[f.object_index].silhouette_mesh
+        if mesh.search_mesh is not mesh:
+            f.iou = mesh.render(f.T_cam_obj, camera).iou(views[0].mask, views[0].area)
+    ranked = sorted(fitted + unrefined, key=lambda f: -f.iou)
     leader = next(k for k, f in enumerate(ranked) if f.object_index == candidates[0][0])
     if ranked[leader].iou >= ranked[0].iou - params.tie_iou:
         # A fit only a hair better is a tie (cube and box seen end-on), and ties keep the descriptors' choice.

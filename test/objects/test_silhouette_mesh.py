@@ -10,7 +10,7 @@ from fd_active_recog.geometry.camera import CameraIntrinsics
 from fd_active_recog.geometry.frames import make_transform, random_rotation
 from fd_active_recog.objects.models import build_model, make_primitive
 from fd_active_recog.objects.render import Silhouette, rasterize_silhouette, silhouette_iou
-from fd_active_recog.objects.silhouette_mesh import SilhouetteMesh
+from fd_active_recog.objects.silhouette_mesh import SEARCH_COPY_MIN_FACES, SEARCH_COPY_MIN_IOU, SilhouetteMesh
 from fd_active_recog.silhouette.verify import silhouette_moments
 
 CAMERA = CameraIntrinsics(160, 120, 140.0, 140.0, 79.5, 59.5)
@@ -83,3 +83,34 @@ def test_cropped_overlap_area_and_moments_equal_the_whole_frame_ones(rng):
     assert empty.area == 0 and empty.iou(empty) == 0.0 and not empty.touches_border()
     far = model.silhouette_mesh.render(make_transform(np.eye(3), [0.2, 0.0, 0.4]), CAMERA)
     assert far.touches_border() and far.area == far.full().sum()
+
+
+def _rough_ball(rng: np.random.Generator, radius: float = 0.05) -> SilhouetteMesh:
+    # 20,480 faces with scanner-like roughness: many folds, so a render's live edges are many.
+    ball = trimesh.creation.icosphere(5, radius)
+    bumps = rng.normal(0, 0.002 * radius, (len(ball.vertices), 1))
+    return SilhouetteMesh.of(ball.vertices + ball.vertex_normals * bumps, ball.faces)
+
+
+def test_a_large_mesh_searches_on_a_decimated_copy_that_keeps_its_silhouettes(rng):
+    mesh = _rough_ball(rng)
+    copy = mesh.search_mesh
+    assert copy is not mesh and 2 * len(copy.faces) <= len(mesh.faces)
+    # Checked from 20 directions when it was made; it holds from others too.
+    for _ in range(10):
+        T = make_transform(random_rotation(rng), [rng.uniform(-0.03, 0.03), 0.0, 0.3])
+        assert copy.render(T, CAMERA).iou(mesh.render(T, CAMERA)) >= SEARCH_COPY_MIN_IOU - 0.01
+
+
+def test_small_meshes_and_meshes_the_decimator_cannot_halve_search_on_themselves():
+    torus = trimesh.creation.torus(0.05, 0.02, major_sections=24, minor_sections=12)
+    small = SilhouetteMesh.of(torus.vertices, torus.faces)
+    assert len(small.faces) <= SEARCH_COPY_MIN_FACES and small.search_mesh is small
+    # 2,500 separate tetrahedra: no decimation keeps them, so no copy passes.
+    corners = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]) * 0.002
+    tetra = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    grid = np.stack(np.meshgrid(*[np.arange(14) * 0.006] * 3), -1).reshape(-1, 3)[:2500]
+    vertices = (grid[:, None, :] + corners).reshape(-1, 3)
+    faces = (tetra + 4 * np.arange(len(grid))[:, None, None]).reshape(-1, 3)
+    many = SilhouetteMesh.of(vertices - vertices.mean(0), faces)
+    assert len(many.faces) > SEARCH_COPY_MIN_FACES and many.search_mesh is many

@@ -523,3 +523,29 @@ def test_silhouette_moments_are_the_whole_frames():
     assert silhouette_moments(np.zeros((8, 8), np.uint8))[0] == 0
     for dtype in (np.float32, np.int32, np.int64):  # any nonzero value is the silhouette
         assert silhouette_moments((mask * 7).astype(dtype))[0] == silhouette_moments(mask)[0]
+
+
+def test_large_meshes_are_fitted_on_their_copies_and_ranked_by_their_own_overlaps(camera):
+    # Two rough 20k-face look-alikes (a ball, and the ball 12 % longer): the searches render the
+    # decimated copies, and every overlap reported is the full mesh's at the fitted pose.
+    rng = np.random.default_rng(5)
+    ball = trimesh.creation.icosphere(5, 0.05)
+    ball.vertices += ball.vertex_normals * rng.normal(0, 1e-4, (len(ball.vertices), 1))
+    long_ball = ball.copy()
+    long_ball.vertices[:, 2] *= 1.12
+    objects = [build_model("ball", ball, "p"), build_model("long_ball", long_ball, "p")]
+    assert all(m.silhouette_mesh.search_mesh is not m.silhouette_mesh for m in objects)
+    truth = make_transform(Rotation.from_euler("xyz", [50, 20, 10], degrees=True).as_matrix(), [0.02, 0.01, 0.45])
+    mask = render_model_silhouette(objects[1].vertices, objects[1].faces, truth, camera) > 0
+    nudge = make_transform(Rotation.from_rotvec([0.1, -0.05, 0.0]).as_matrix(), [0.004, 0.0, 0.01])
+    fits = fit_objects([(0, [nudge @ truth]), (1, [nudge @ truth])], mask, camera, objects)
+    assert fits[0].object_index == 1 and fits[0].iou > 0.97
+    for f in fits:
+        m = objects[f.object_index]
+        rendered = render_model_silhouette(m.vertices + m.centre, m.faces, f.T_cam_obj, camera) > 0
+        assert f.iou == pytest.approx((rendered & mask).sum() / (rendered | mask).sum(), abs=1e-9)
+    # The episode's final refinement reports the full mesh's overlaps too, and never loses ground.
+    view = ObservedView(mask, camera, np.eye(4))
+    T, before, after = refine_pose(objects[1].silhouette_mesh, nudge @ truth, [view], RefineParams())
+    rendered = render_model_silhouette(objects[1].vertices, objects[1].faces, T, camera) > 0
+    assert after >= before and after == pytest.approx((rendered & mask).sum() / (rendered | mask).sum(), abs=1e-9)
