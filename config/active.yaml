@@ -38,6 +38,12 @@ active:
     azimuth_min_deg: -180.0
     azimuth_max_deg: 180.0
     distance: 0.45
+  segmentation_check:         # a later view's region must agree with a leading hypothesis' predicted silhouette
+    enabled: true             # (needs the meshes); a region that does not is no evidence (flag segmentation_disagrees)
+    hypotheses: 8
+    min_overlap: 0.5          # IoU with a prediction moved onto the region's centroid and area
+    max_offset: 2.0           # centroid offset, in the prediction's equivalent radii
+    max_area_ratio: 4.0
   final_refine: true          # refine the result's pose on the seen silhouettes (needs the meshes)
   refine:
     rotation_step_deg: 4.0

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .active.cue import Cue, Hypothesis, View
+from .active.cue import Cue, Hypothesis, SegmentationCheck, View
 from .active.engine import Engine, EpisodeParams
 from .active.hypotheses import HypothesisParams
 from .active.nbv import PlannerKind, PlannerParams, Reachability
@@ -58,7 +58,8 @@ class ActiveParams(EpisodeParams):
         return params_from_mapping(
             cls, doc, "active", planner=block(PlannerParams, "planner"),
             hypotheses=block(HypothesisParams, "hypotheses"), recognizer=recognizer,
-            reachability=Reachability.from_dict, refine=block(RefineParams, "refine"))
+            reachability=Reachability.from_dict, refine=block(RefineParams, "refine"),
+            segmentation_check=block(SegmentationCheck, "segmentation_check"))
 
     @classmethod
     def from_file(cls, path: str | Path | None) -> ActiveParams:
@@ -138,7 +139,7 @@ class SingleViewFusion:
             return out
         t0 = time.perf_counter()
         view = View(image, camera, np.eye(4), distance, depth,
-                    None if single.contour is None else single.contour.mask)
+                    None if single.contour is None else single.contour.region)
         # Fused, the silhouette's candidates carry the poses: depth only scores them.
         depth_prop = self.depth.propose(view, with_candidates=self.mode is CueMode.DEPTH)
         out["flags"] = {**out["flags"], **{k: v for k, v in depth_prop.flags.items() if isinstance(v, bool)}}

@@ -16,6 +16,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from ..errors import ConfigError
 from ..geometry.camera import CameraIntrinsics
 from ..geometry.frames import chordal_mean, make_transform, own_from_centred
 from ..geometry.viewsphere import ViewSphere
@@ -154,3 +155,34 @@ class Cue(ABC):
         """(refined T_world_centred, fit before, fit after) on every view's evidence; None when the
         cue does not refine poses."""
         return None
+
+    def agreement(self, hypotheses: Sequence[Hypothesis], evidence: Any, models: Sequence[ObjectModel | None],
+                  params: SegmentationCheck) -> float | None:
+        """How well the object's region in this view agrees with what the leading hypotheses
+        predict there (1: exactly, 0: not at all); None when the cue cannot tell."""
+        return None
+
+
+@dataclass(frozen=True)
+class SegmentationCheck:
+    """When a view's object region is taken as evidence: it must agree with the silhouette some
+    leading hypothesis predicts from the camera pose (see SilhouetteCue.agreement)."""
+
+    enabled: bool = True
+    hypotheses: int = 8  # the leading hypotheses whose predictions count
+    # Overlap with a prediction moved onto the region's centroid and area: one view leaves the
+    # depth, so the prediction's size and place, loose, while a patch of background or an object
+    # joined to the table edge has another shape.
+    min_overlap: float = 0.5
+    # The region's centroid may lie this many of the prediction's equivalent radii from the
+    # prediction's centroid, and its area differ by this factor either way.
+    max_offset: float = 2.0
+    max_area_ratio: float = 4.0
+
+    def __post_init__(self) -> None:
+        if self.hypotheses < 1:
+            raise ConfigError(f"segmentation_check.hypotheses must be >= 1, got {self.hypotheses}")
+        if not 0 <= self.min_overlap < 1:
+            raise ConfigError(f"segmentation_check.min_overlap must be in [0, 1), got {self.min_overlap}")
+        if self.max_offset <= 0 or self.max_area_ratio < 1:
+            raise ConfigError("segmentation_check: max_offset must be > 0 and max_area_ratio >= 1")

@@ -17,10 +17,13 @@ from ..geometry.camera import CameraIntrinsics
 from ..geometry.frames import make_transform, own_from_centred
 from ..objects.models import ObjectModel
 from ..timing import Timer
-from .cue import Catalogue, Cue, Hypothesis, Proposal, View
+from .cue import Catalogue, Cue, Hypothesis, Proposal, SegmentationCheck, View
 from .hypotheses import HypothesisParams, HypothesisTracker
 from .nbv import Plan, Planner, PlannerKind, PlannerParams, Reachability, camera_pose
 from .stop_reasons import SETTLING, StopReason
+
+# Views in a row whose object region the segmentation check may set aside (see Engine.observe).
+MAX_SET_ASIDE_IN_A_ROW = 1
 
 
 @dataclass(frozen=True)
@@ -33,6 +36,7 @@ class EpisodeParams:
     planner: PlannerParams = field(default_factory=PlannerParams)
     hypotheses: HypothesisParams = field(default_factory=HypothesisParams)
     reachability: Reachability = field(default_factory=Reachability)
+    segmentation_check: SegmentationCheck = field(default_factory=SegmentationCheck)
 
     def __post_init__(self) -> None:
         if self.max_views < 1:
@@ -145,6 +149,7 @@ class Engine:
         self._next: np.ndarray | None = None
         self.stop_reason: StopReason | None = None
         self.seen: list[tuple[View, Proposal]] = []  # the views some cue could use, with the first cue's proposal
+        self._set_aside_in_a_row = 0
         self._result: Result | None = None
 
     def set_truth(self, object_name: str, T_world_centred: np.ndarray) -> None:
@@ -178,10 +183,21 @@ class Engine:
         timer.lap("recognize")
         k = len(self.steps)
         self.learn_reachability(T_world_cam)
-        evidence = [p.evidence for p in proposals]
-        if any(e is not None for e in evidence):
-            self.tracker.add_view(T_world_cam, evidence, [c for p in proposals for c in p.candidates])
-            self.seen.append((view, proposals[0]))
+        flags = dict(proposals[0].flags)
+        disagrees = self._region_disagrees(proposals)
+        # A region unlike every hypothesis' prediction (background taken for the object, or
+        # joined to it) is set aside: no cue takes the view as evidence, and the planner moves
+        # on. Not twice in a row, though: then the hypotheses, made from an earlier region, may
+        # be what is wrong, and the costs must decide.
+        set_aside = disagrees and self._set_aside_in_a_row < MAX_SET_ASIDE_IN_A_ROW
+        self._set_aside_in_a_row = self._set_aside_in_a_row + 1 if set_aside else 0
+        if disagrees:
+            flags.update(segmentation_disagrees=True, view_set_aside=set_aside)
+        if not set_aside:
+            evidence = [p.evidence for p in proposals]
+            if any(e is not None for e in evidence):
+                self.tracker.add_view(T_world_cam, evidence, [c for p in proposals for c in p.candidates])
+                self.seen.append((view, proposals[0]))
         timer.lap("update")
         centre = self.centre_estimate()
         if centre is not None:
@@ -194,7 +210,7 @@ class Engine:
         step = Step(
             index=k,
             T_world_cam=np.asarray(T_world_cam, float),
-            flags=proposals[0].flags,
+            flags=flags,
             single_view_objects=proposals[0].objects,
             hypotheses=[h.to_json() for h in self.tracker.hypotheses[:8]],
             classes=[{"object": c[0].object, "cost": c[0].cost, "members": len(c)} for c in classes[:8]],
@@ -206,6 +222,19 @@ class Engine:
         self.steps.append(step)
         self._result = None
         return step
+
+    def _region_disagrees(self, proposals: list[Proposal]) -> bool:
+        """True when some cue finds the view's object region at odds with every leading hypothesis'
+        prediction (needs hypotheses from earlier views, and the meshes)."""
+        check = self.params.segmentation_check
+        if not check.enabled or self.models is None or not self.tracker.hypotheses:
+            return False
+        for cue, p in zip(self.cues, proposals, strict=True):
+            if p.evidence is not None:
+                agreement = cue.agreement(self.tracker.hypotheses, p.evidence, self.models, check)
+                if agreement is not None and agreement < check.min_overlap:
+                    return True
+        return False
 
     def _adopt(self, stop: StopReason | None, plan: Plan | None) -> None:
         """Make a decision the episode's: the stop reason, or the next view to request."""

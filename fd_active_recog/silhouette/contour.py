@@ -57,6 +57,16 @@ class ContourResult:
         # Computed on demand: recognition resamples the polygon in its own normalised frame.
         return None if self.polygon is None else resample_closed(self.polygon, self.n_samples)
 
+    @cached_property
+    def region(self) -> np.ndarray | None:
+        """The segmentation's pixels inside the object's contour: the object's region alone, without
+        the other blobs of the mask (the arm, the table edge, stray specks)."""
+        if self.mask is None or self.polygon is None:
+            return None
+        inside = np.zeros(self.mask.shape[:2], np.uint8)
+        cv2.fillPoly(inside, [np.round(self.polygon).astype(np.int32)], 1)
+        return (self.mask != 0) & (inside != 0)
+
     @property
     def usable(self) -> bool:
         """True when a contour exists and is large enough to match (border contact is allowed)."""

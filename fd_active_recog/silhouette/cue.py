@@ -9,14 +9,23 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..active.cue import Cue, Hypothesis, Proposal, View
+from ..active.cue import Cue, Hypothesis, Proposal, SegmentationCheck, View
 from ..active.hypotheses import HypothesisParams
-from ..geometry.frames import chordal_mean, invert_transform, rot_z, rotation_between, rotations_from_z, twist
+from ..geometry.frames import (
+    chordal_mean,
+    invert_transform,
+    make_transform,
+    rot_z,
+    rotation_between,
+    rotations_from_z,
+    twist,
+)
 from ..objects.models import ObjectModel
 from .database import Database
 from .match import constrained_fit, pose_search
 from .recognizer import RecognizerParams, SceneContour, SingleViewRecognizer, ViewResult
 from .refine import ObservedView, RefineParams, refine_pose
+from .verify import MomentMatchedFit, silhouette_moments, touches_border, undistorted_mask
 
 
 @dataclass
@@ -65,7 +74,9 @@ class SilhouetteCue(Cue):
 
     def proposal_of(self, single: ViewResult, view: View) -> Proposal:
         """The proposal of a view some single-view recognizer of this database has already recognised."""
-        mask = None if single.contour is None else single.contour.mask
+        # The object's region alone: the other blobs of the segmentation are not the object, for
+        # the refinement, the segmentation check and the depth cue's cloud alike.
+        mask = None if single.contour is None else single.contour.region
         evidence = None
         if single.scene is not None:  # set whenever the image gave a usable contour
             scene = single.scene
@@ -164,9 +175,45 @@ class SilhouetteCue(Cue):
         rows = self.predicted_rows(hypotheses, directions_world)
         return pair_energy(self.db.unit_moduli[rows], self.db.n_samples)
 
+    def agreement(self, hypotheses: Sequence[Hypothesis], evidence: SilhouetteEvidence,
+                  models: Sequence[ObjectModel | None], params: SegmentationCheck) -> float | None:
+        """`region_agreement` of the view's region."""
+        return region_agreement(evidence.seen, hypotheses, models, params)
+
     def refine(self, model: ObjectModel, T_world_centred: np.ndarray,
                evidence: Sequence[SilhouetteEvidence]) -> tuple[np.ndarray, float, float] | None:
         """The 6-DoF pattern search on every view's silhouette (see `refine.refine_pose`)."""
         if self.refine_params is None or not evidence:
             return None
         return refine_pose(model.silhouette_mesh, T_world_centred, [e.seen for e in evidence], self.refine_params)
+
+
+def region_agreement(seen: ObservedView, hypotheses: Sequence[Hypothesis], models: Sequence[ObjectModel | None],
+                     params: SegmentationCheck) -> float | None:
+    """The best overlap of a view's object region with the silhouette a leading hypothesis predicts
+    from the camera pose, that prediction moved onto the region's centroid and area; 0 for a
+    prediction the region lies far from, differs from in area by more than the limits, or that
+    stays clear of the image border while the region reaches it. None without predictions."""
+    mask = undistorted_mask(seen.mask, seen.camera)
+    area, centroid = silhouette_moments(mask)
+    cut = touches_border(seen.mask)
+    best = None
+    for h in hypotheses[: params.hypotheses]:
+        model = models[h.object_index] if h.object_index < len(models) else None
+        if model is None:
+            continue
+        T_cam_centred = seen.T_cam_world @ make_transform(h.R_world_obj, h.centre_world)
+        predicted = model.silhouette_mesh.search_mesh.render(T_cam_centred, seen.camera)
+        if predicted.area == 0:
+            continue  # predicted out of view: this hypothesis says nothing about the region
+        p_area, p_centroid = predicted.moments()
+        radius = np.sqrt(p_area / np.pi)
+        plausible = (np.linalg.norm(centroid - p_centroid) <= params.max_offset * radius
+                     and 1 / params.max_area_ratio <= area / p_area <= params.max_area_ratio
+                     and not (cut and not predicted.touches_border()))
+        overlap = 0.0
+        if plausible:
+            fit = MomentMatchedFit(model, mask, seen.camera, cut_by_border=cut)
+            overlap = fit.iou(fit.matched(T_cam_centred))
+        best = overlap if best is None else max(best, overlap)
+    return best

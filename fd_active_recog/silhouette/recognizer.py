@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from ..config import params_from_mapping, read_param_block
@@ -213,9 +212,7 @@ class SingleViewRecognizer:
                 full = self._full_search.recognize_contour(contour.polygon, camera, distance)
                 if self._have_meshes(full.candidates):
                     result.candidates, result.ambiguous = full.candidates, full.ambiguous
-            region = np.zeros_like(contour.mask)
-            cv2.fillPoly(region, [np.round(contour.polygon).astype(np.int32)], 1)
-            self._verify(result, contour.mask & region, camera, distance)
+            self._verify(result, contour.region, camera, distance)
             timer.lap("verify")
             result.timings_ms = timer.done()
         result.flags = contour.flags()

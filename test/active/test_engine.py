@@ -116,3 +116,50 @@ def test_poses_of_one_object_that_no_view_separates_are_a_settled_answer(active_
 
     assert answer("cylinder")  # two poses of the cylinder: the object is settled
     assert not answer("bunny")  # two objects: it is not
+
+
+def _painted_out(image: np.ndarray, corner: tuple[int, int]) -> np.ndarray:
+    # The object painted over with the background, and a patch of its colour in a corner: a
+    # region that is not the object.
+    background = image[0, 0]
+    object_pixels = np.any(np.abs(image.astype(int) - background.astype(int)) > 30, axis=2)
+    colour = np.median(image[object_pixels], axis=0)
+    out = image.copy()
+    out[object_pixels] = background
+    out[corner[0]:corner[0] + 70, corner[1]:corner[1] + 110] = colour
+    return out
+
+
+def test_a_region_unlike_every_prediction_is_set_aside_once_in_a_row(active_db, active_models, camera):
+    engine = make_engine(active_db, ActiveParams(max_views=6), models=active_models)
+    rng = np.random.default_rng(0)
+    vcam = VirtualCamera(Truth(model(active_models, "bunny"), np.eye(4)), camera, Reachability(), rng)
+    image, T = vcam.capture(camera_pose(np.zeros(3), np.array([0.5, 0.5, 0.7]), 0.45))
+    first = engine.observe(image, camera, T)
+    assert "segmentation_disagrees" not in first.flags and len(engine.seen) == 1
+    image, T = vcam.capture(engine.next_view())
+    second = engine.observe(_painted_out(image, (20, 20)), camera, T)
+    assert second.flags["segmentation_disagrees"] and second.flags["view_set_aside"]
+    assert len(engine.seen) == 1 and len(engine.tracker.hypotheses) and engine.next_view() is not None
+    # A second such view in a row is taken: the hypotheses may be what is wrong.
+    image, T = vcam.capture(engine.next_view())
+    third = engine.observe(_painted_out(image, (350, 480)), camera, T)
+    assert third.flags["segmentation_disagrees"] and not third.flags["view_set_aside"] and len(engine.seen) == 2
+
+
+def test_a_right_region_passes_the_check_and_the_check_can_be_turned_off(active_db, active_models, camera):
+    for enabled in (True, False):
+        params = ActiveParams.from_dict({"segmentation_check": {"enabled": enabled}, "max_views": 3})
+        engine = make_engine(active_db, params, models=active_models)
+        vcam = VirtualCamera(Truth(model(active_models, "bunny"), np.eye(4)), camera, Reachability(),
+                             np.random.default_rng(1))
+        T_next = camera_pose(np.zeros(3), np.array([0.5, 0.5, 0.7]), 0.45)
+        for _ in range(3):
+            if T_next is None:
+                break
+            image, T = vcam.capture(T_next)
+            step = engine.observe(image if enabled or not engine.steps else _painted_out(image, (20, 20)), camera, T)
+            assert "view_set_aside" not in step.flags
+            T_next = engine.next_view()
+    with pytest.raises(ConfigError, match="min_overlap"):
+        ActiveParams.from_dict({"segmentation_check": {"min_overlap": 1.5}})
