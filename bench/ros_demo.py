@@ -56,6 +56,7 @@ def main() -> None:
         "success_rate": float(np.mean([bool(v["success"]) and v["correct"] for v in results])),
         "mean_views": float(np.mean([v["views"] for v in results])),
         "placements_with_a_repeated_view": int(sum(v["repeated_views"] > 0 for v in results)),
+        "views_set_aside": int(sum(v["views_set_aside"] for v in results)),
         "mean_episode_s": float(np.mean([v["episode_ms"] or 0 for v in results]) / 1e3),
         "next_view_latency_ms_median": float(np.median(lat)) if lat else None,
         "next_view_latency_ms_p95": float(np.percentile(lat, 95)) if lat else None,

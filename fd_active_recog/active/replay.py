@@ -56,9 +56,9 @@ def recognize_bag(path: str | Path, engine: Engine, image_topic: str = "camera/i
     engine.reset()
     taken = []
     for frame in views:
-        engine.observe(frame.image, frame.camera, frame.T_world_cam, depth=frame.depth)
+        step = engine.observe(frame.image, frame.camera, frame.T_world_cam, depth=frame.depth)
         taken.append({"stamp_ns": frame.stamp_ns, "camera_pose": {"matrix": frame.T_world_cam.tolist()},
-                      "depth": frame.depth is not None})
+                      "depth": frame.depth is not None, "flags": step.flags})
         if engine.done:
             break
     doc = result_document(engine.result(), taken, time.perf_counter() - t0,

@@ -111,6 +111,7 @@ def run_demo(db_path: Path, config: Path, obj: str, seed: int, planner: str, pic
     taken = [np.asarray(v["camera_pose"]["matrix"]) for v in answer.get("views", [])]
     verdict["repeated_views"] = sum(same_view(a, b) for i, a in enumerate(taken) for b in taken[i + 1:])
     verdict["segmentation_iou"] = gt.get("segmentation_iou")
+    verdict["views_set_aside"] = sum(bool(v.get("flags", {}).get("view_set_aside")) for v in answer.get("views", []))
     verdict["next_view_latency_ms"] = [v["next_view_latency_ms"] for v in answer.get("views", [])
                                        if "next_view_latency_ms" in v]
     verdict["episode_ms"] = answer.get("timings_ms", {}).get("episode")

@@ -448,7 +448,7 @@ class RecognizerNode(Node):
                 raise EpisodeError(mismatch)
             depth = self._depth_for(stamp, camera) if wants_depth else None
             step = engine.observe(image, camera, T, depth=depth)
-            view = {"stamp_ns": stamp, "camera_pose": {"matrix": T.tolist()}}
+            view = {"stamp_ns": stamp, "camera_pose": {"matrix": T.tolist()}, "flags": step.flags}
             if wants_depth:
                 view["depth"] = depth is not None
             views.append(view)
