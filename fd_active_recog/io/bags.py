@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import shutil
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -76,7 +77,10 @@ class SegmentedBagWriter:
     """Writes a rosbag2 bag as a series of closed storage files, so that a crash loses at most
     the segment being written; metadata.yaml always lists every closed segment."""
 
-    def __init__(self, path: str | Path, storage: str = "mcap", segment_seconds: float = 1.0) -> None:
+    def __init__(self, path: str | Path, storage: str = "mcap", segment_seconds: float = 1.0,
+                 offered_qos: Callable[[str], Sequence] | None = None) -> None:
+        """`offered_qos(topic)`: the QoS profiles (rosbags `Qos`) its publishers offer, asked as each
+        segment opens and written into its metadata, as `ros2 bag record` does."""
         if storage not in STORAGE:
             raise BagError(f"storage must be one of {', '.join(STORAGE)}, got {storage!r}")
         self.path = Path(path)
@@ -91,6 +95,10 @@ class SegmentedBagWriter:
         self._connections: dict[str, object] = {}
         self._segment_started = 0.0
         self._typestore = typestore()
+        self._offered_qos = offered_qos
+
+    def _qos_of(self, topic: str) -> Sequence:
+        return tuple(self._offered_qos(topic)) if self._offered_qos is not None else ()
 
     def add_topic(self, topic: str, msgtype: str) -> None:
         """Declare a topic before writing to it."""
@@ -100,7 +108,8 @@ class SegmentedBagWriter:
             raise BagError(f"unknown message type {msgtype!r}") from None
         self.topics[topic] = msgtype
         if self._writer is not None:
-            self._connections[topic] = self._writer.add_connection(topic, msgtype, typestore=self._typestore)
+            self._connections[topic] = self._writer.add_connection(topic, msgtype, typestore=self._typestore,
+                                                                   offered_qos_profiles=self._qos_of(topic))
 
     def _open_segment(self) -> None:
         from rosbags.rosbag2 import StoragePlugin, Writer
@@ -111,7 +120,8 @@ class SegmentedBagWriter:
         self._writer = Writer(tmp, version=9, storage_plugin=plugin)
         self._writer.open()
         self._connections = {
-            t: self._writer.add_connection(t, m, typestore=self._typestore) for t, m in self.topics.items()
+            t: self._writer.add_connection(t, m, typestore=self._typestore, offered_qos_profiles=self._qos_of(t))
+            for t, m in self.topics.items()
         }
         self._segment_started = time.monotonic()
 
@@ -151,6 +161,9 @@ class SegmentedBagWriter:
                 name = t["topic_metadata"]["name"]
                 if name in topics:
                     topics[name]["message_count"] += t["message_count"]
+                    if not topics[name]["topic_metadata"].get("offered_qos_profiles"):
+                        # A publisher discovered after the first segment opened: its QoS is in a later one.
+                        topics[name]["topic_metadata"] = t["topic_metadata"]
                 else:
                     topics[name] = {"topic_metadata": t["topic_metadata"], "message_count": t["message_count"]}
         info = {**segs[0]}

@@ -24,6 +24,19 @@ def message_class(msgtype: str):
         raise BagError(f"message type {msgtype!r} is not available in this installation") from None
 
 
+def rosbags_qos(profile):
+    """An rclpy QoSProfile as rosbags' `Qos` (the enums share rmw's numbering)."""
+    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+
+    def duration(d) -> QosTime:
+        return QosTime(*divmod(int(d.nanoseconds), 10**9))
+
+    return Qos(QosHistory(int(profile.history)), int(profile.depth), QosReliability(int(profile.reliability)),
+               QosDurability(int(profile.durability)), duration(profile.deadline), duration(profile.lifespan),
+               QosLiveliness(int(profile.liveliness)), duration(profile.liveliness_lease_duration),
+               bool(profile.avoid_ros_namespace_conventions))
+
+
 def qos_for(topic: str, reliable: bool = False):
     """Best effort for camera streams (accepts any publisher), reliable for the rest; `reliable`
     makes every topic reliable (no drops, but only reliable publishers match)."""
@@ -52,7 +65,7 @@ class BagRecorderNode(Node):
     def __init__(self, out: str, topics: dict[str, str], storage: str = "mcap", segment_seconds: float = 1.0,
                  reliable: bool = False, **kwargs) -> None:
         super().__init__("bag_recorder", **kwargs)
-        self.writer = SegmentedBagWriter(out, storage, segment_seconds)
+        self.writer = SegmentedBagWriter(out, storage, segment_seconds, self._offered_qos)
         self._lock = threading.Lock()
         self.counts = dict.fromkeys(topics, 0)
         for topic, msgtype in topics.items():
@@ -62,6 +75,10 @@ class BagRecorderNode(Node):
             self.writer.add_topic(self.resolve_topic_name(topic), msgtype)
             self.create_subscription(cls, topic, self._callback(topic), qos_for(topic, reliable), raw=True)
         self.get_logger().info(f"recording {len(topics)} topics to {out}")
+
+    def _offered_qos(self, name: str) -> list:
+        """The QoS profiles the publishers of `name` offer (rosbags `Qos`), as rosbag2 records them."""
+        return [rosbags_qos(info.qos_profile) for info in self.get_publishers_info_by_topic(name)]
 
     def _callback(self, topic: str):
         name = self.resolve_topic_name(topic)

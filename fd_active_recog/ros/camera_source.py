@@ -4,6 +4,7 @@ the known object they show, their camera topics, `next_view` requests and a work
 from __future__ import annotations
 
 import threading
+from copy import copy
 
 import numpy as np
 import rclpy
@@ -19,7 +20,7 @@ from ..objects.models import ObjectModel, load_objects_config
 from ..paths import default_config_path
 from .conversions import array_to_image, intrinsics_to_camera_info, pose_stamped, pose_to_matrix
 from .node_main import Param, checked_parameter, declare_checked
-from .qos import COMMAND, SENSOR
+from .qos import COMMAND, OVERRIDABLE, SENSOR
 
 
 class CameraSourceNode(Node):
@@ -64,11 +65,12 @@ class CameraSourceNode(Node):
         self._lock = threading.Lock()
         self._request: np.ndarray | None = None
         qos = COMMAND if bool(self.param("reliable")) else SENSOR
-        self.image_pub = self.create_publisher(Image, "camera/image_raw", qos)
-        self.info_pub = self.create_publisher(CameraInfo, "camera/camera_info", qos)
-        self.pose_pub = self.create_publisher(PoseStamped, "camera/pose", qos)
-        self.depth_pub = self.create_publisher(Image, "camera/depth/image_raw", qos) if with_depth else None
-        self.create_subscription(PoseStamped, "next_view", self._on_next_view, COMMAND)
+        self.image_pub = self.create_publisher(Image, "camera/image_raw", copy(qos), **OVERRIDABLE)
+        self.info_pub = self.create_publisher(CameraInfo, "camera/camera_info", copy(qos), **OVERRIDABLE)
+        self.pose_pub = self.create_publisher(PoseStamped, "camera/pose", copy(qos), **OVERRIDABLE)
+        self.depth_pub = (self.create_publisher(Image, "camera/depth/image_raw", copy(qos), **OVERRIDABLE)
+                          if with_depth else None)
+        self.create_subscription(PoseStamped, "next_view", self._on_next_view, copy(COMMAND), **OVERRIDABLE)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 

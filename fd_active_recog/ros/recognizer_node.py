@@ -4,10 +4,13 @@
 from __future__ import annotations
 
 import json
+import math
 import threading
 import time
 import traceback
 from collections import deque
+from copy import copy
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -49,7 +52,7 @@ from .conversions import (
     stamp_ns,
 )
 from .node_main import Param, checked_parameter, declare_checked, spin_node
-from .qos import COMMAND, RESULT, SENSOR
+from .qos import COMMAND, OVERRIDABLE, RESULT, SENSOR
 
 
 class EpisodeError(Exception):
@@ -70,6 +73,20 @@ POSE_MEMORY_NS = 10 * 10**9
 class ShutdownError(EpisodeError):
     """The node is shutting down: the episode stops where it is."""
 
+
+def optional_number(v) -> bool:
+    """True for a finite number or None (a parameter left unset)."""
+    return v is None or (isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v))
+
+
+# The reachability limits a node parameter may set (active.reachability in the params file).
+REACHABILITY_PARAMETERS = {
+    "elevation_min_deg": "lowest camera elevation above the table plane the arm reaches (degrees)",
+    "elevation_max_deg": "highest camera elevation the arm reaches (degrees)",
+    "azimuth_min_deg": "azimuth interval the arm reaches, from (degrees)",
+    "azimuth_max_deg": "azimuth interval the arm reaches, to (degrees)",
+    "distance": "camera distance from the object centre it requests (metres)",
+}
 
 PARAMETERS = {
     "database": Param("", description="database file from fd-active-recog build-db"),
@@ -95,6 +112,13 @@ PARAMETERS = {
     "pair_window": Param(PAIR_WINDOW_S, non_negative, ">= 0 (seconds)",
                          "s the poses around an image's stamp may lie from it"),
     "refine_pose": Param(True),
+    # Unset (the default): the params_file's values. Set, they override it for the next episode.
+    "max_views": Param(None, lambda v: v is None or (isinstance(v, int) and not isinstance(v, bool) and v >= 1),
+                       "a whole number >= 1, or unset", "views per episode at most; unset: the params_file's "
+                                                         "active.max_views"),
+    **{f"reachability.{name}": Param(None, optional_number, "a number, or unset",
+                                     f"{what}; unset: the params_file's active.reachability.{name}")
+       for name, what in REACHABILITY_PARAMETERS.items()},
     # One image stream: subscribing to both would make drivers with image_transport plugins
     # compress every frame.
     "camera_pose_source": Param("topic", lambda v: v in ("topic", "tf"), "topic or tf",
@@ -143,18 +167,18 @@ class RecognizerNode(Node):
         self._stopping = threading.Event()
         self._camera_info: CameraInfo | None = None
         sensor_qos = COMMAND if bool(self._param("reliable")) else SENSOR
+        sensor = {"callback_group": sensors, **OVERRIDABLE}
         if self._param("image_transport") == "compressed":
             # image_transport's convention: the compressed stream lives under the (remapped) image topic.
             self.create_subscription(CompressedImage, self.resolve_topic_name("camera/image_raw") + "/compressed",
-                                     self._on_image, sensor_qos, callback_group=sensors)
+                                     self._on_image, copy(sensor_qos), **sensor)
         else:
-            self.create_subscription(Image, "camera/image_raw", self._on_image, sensor_qos, callback_group=sensors)
-        self.create_subscription(CameraInfo, "camera/camera_info", self._on_info, sensor_qos, callback_group=sensors)
+            self.create_subscription(Image, "camera/image_raw", self._on_image, copy(sensor_qos), **sensor)
+        self.create_subscription(CameraInfo, "camera/camera_info", self._on_info, copy(sensor_qos), **sensor)
         self._depths: deque = deque(maxlen=60)  # (stamp, message) of registered depth images
         self._depth_warned: set[str] = set()
         if bool(self._param("use_depth")):
-            self.create_subscription(Image, "camera/depth/image_raw", self._on_depth, sensor_qos,
-                                     callback_group=sensors)
+            self.create_subscription(Image, "camera/depth/image_raw", self._on_depth, copy(sensor_qos), **sensor)
         # Camera poses from the topic (the default, and what bags hold) or from TF.
         self._tf_poses = None
         self._tf_pending: deque = deque(maxlen=60)  # (stamp msg, frame_id) of images TF could not place yet
@@ -164,15 +188,15 @@ class RecognizerNode(Node):
                                   "install has it); the camera/pose topic works without it")
             self._tf_poses = tf_support.TfPoses(self)
         else:
-            self.create_subscription(PoseStamped, "camera/pose", self._on_pose, sensor_qos, callback_group=sensors)
+            self.create_subscription(PoseStamped, "camera/pose", self._on_pose, copy(sensor_qos), **sensor)
         self._tf_broadcaster = tf_support.TfBroadcaster(self) if tf_support.available() else None
-        self.next_view_pub = self.create_publisher(PoseStamped, "next_view", COMMAND)
+        self.next_view_pub = self.create_publisher(PoseStamped, "next_view", copy(COMMAND), **OVERRIDABLE)
         # The result is latched: a late subscriber still gets the last episode's answer.
-        self.object_pose_pub = self.create_publisher(PoseStamped, "~/object_pose", RESULT)
-        self.hypotheses_pub = self.create_publisher(MarkerArray, "~/hypotheses", COMMAND)
+        self.object_pose_pub = self.create_publisher(PoseStamped, "~/object_pose", copy(RESULT), **OVERRIDABLE)
+        self.hypotheses_pub = self.create_publisher(MarkerArray, "~/hypotheses", copy(COMMAND), **OVERRIDABLE)
         # Reliable: matches best-effort viewers too, and large images arrive whole.
-        self.debug_pub = self.create_publisher(Image, "~/debug_image", COMMAND)
-        self.steps_pub = self.create_publisher(String, "~/steps", COMMAND)
+        self.debug_pub = self.create_publisher(Image, "~/debug_image", copy(COMMAND), **OVERRIDABLE)
+        self.steps_pub = self.create_publisher(String, "~/steps", copy(COMMAND), **OVERRIDABLE)
         self.create_service(Trigger, "~/recognize", self._on_recognize, callback_group=service)
         self._episode = threading.Lock()
         self._engine: Engine | None = None
@@ -184,7 +208,7 @@ class RecognizerNode(Node):
             if self._param("database"):
                 self._get_engine()
         except (FdError, OSError, ValueError) as exc:
-            self.get_logger().error(f"database not loaded: {exc}")
+            self.get_logger().error(f"not ready for an episode: {exc}")
         self.get_logger().info("ready: call ~/recognize to run an episode")
 
     def _param(self, name: str):
@@ -370,11 +394,21 @@ class RecognizerNode(Node):
         params_file = str(self._param("params_file")) or None
         planner = str(self._param("planner"))
         p = Path(path)
+        max_views = self._param("max_views")
+        reach = {name: float(v) for name in REACHABILITY_PARAMETERS
+                 if (v := self._param(f"reachability.{name}")) is not None}
         key = (path, p.stat().st_mtime if p.exists() else None, params_file, planner, int(self._param("seed")),
-               bool(self._param("refine_pose")))
+               bool(self._param("refine_pose")), max_views, tuple(sorted(reach.items())))
         if self._engine is None or key != self._engine_key:
-            db = load_database(path)
             params = ActiveParams.from_file(params_file)
+            try:
+                if reach:
+                    params = replace(params, reachability=replace(params.reachability, **reach))
+                if max_views is not None:
+                    params = replace(params, max_views=int(max_views))
+            except ConfigError as exc:
+                raise ConfigError(f"node parameters: {exc}") from None
+            db = load_database(path)
             models = None
             if bool(self._param("refine_pose")):
                 models = rebuild_models(db.manifest, OnMissing.WARN, self.get_logger().warn,

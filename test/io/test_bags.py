@@ -253,6 +253,13 @@ def test_a_killed_recorder_leaves_a_readable_bag(ros, world):
     assert info["topics"]["/camera/image_raw"]["count"] > 5, ros.logs()
     frames, _ = read_frames(ros.tmp / "k")
     assert len(frames) > 5
+    # The publishers' offered QoS is recorded, as `ros2 bag record` does: the camera's is reliable.
+    from rosbags.interfaces import QosReliability
+    from rosbags.rosbag2 import Reader
+
+    with Reader(ros.tmp / "k") as reader:
+        offered = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
+    assert [q.reliability for q in offered["/camera/image_raw"]] == [QosReliability.RELIABLE], offered
 
 
 def test_record_an_episode_then_recognise_offline_and_replay_live(ros, world):

@@ -305,3 +305,27 @@ def test_sim_arm_parameter_file_and_unreachable_request(ros, world, tmp_path):
     look_far = far[:3, 3] + 0.45 * far[:3, 2]
     look_final = final[:3, 3] + 0.45 * final[:3, 2]
     assert np.linalg.norm(look_far - look_final) < 0.03  # ... but looks at the same point
+
+
+def test_max_views_and_reachability_as_node_parameters(ros, world):
+    camera(ros, world, "bunny")
+    proc = recognizer(ros, world, "-p", "max_views:=1")
+    ok, doc = ros.trigger()
+    assert doc["object"] and len(doc["views"]) == 1, ros.logs()  # min_views 2 would take two
+    ros.stop(proc)
+    recognizer(ros, world, "-p", "reachability.elevation_min_deg:=80.0", "-p", "reachability.elevation_max_deg:=20.0")
+    ok, doc = ros.trigger()
+    assert not ok and "node parameters" in doc["error"] and "reachability" in doc["error"], ros.logs()
+
+
+def test_qos_overrides_set_a_topic_s_policies(ros, world):
+    from rclpy.qos import ReliabilityPolicy
+
+    recognizer(ros, world, "-p", "qos_overrides./camera/image_raw.subscription.reliability:=reliable")
+    deadline, seen = time.monotonic() + 20, {}
+    while time.monotonic() < deadline and len(seen) < 2:
+        seen = {topic: i.qos_profile.reliability for topic in ("/camera/image_raw", "/camera/camera_info")
+                for i in ros.node.get_subscriptions_info_by_topic(topic) if i.node_name == "recognizer"}
+        time.sleep(0.2)
+    assert seen == {"/camera/image_raw": ReliabilityPolicy.RELIABLE,
+                    "/camera/camera_info": ReliabilityPolicy.BEST_EFFORT}, ros.logs()
