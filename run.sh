@@ -40,12 +40,14 @@ install_python() {
   fi
   local stamp="$VENV/.fd_setup_stamp"
   local want
-  want=$(cat requirements.txt requirements-dev.txt requirements-assets.txt setup.py | sha256sum | cut -d' ' -f1)
+  want=$(cat requirements.txt requirements-dev.txt requirements-assets.txt requirements-interfaces.txt setup.py \
+         | sha256sum | cut -d' ' -f1)
   if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
     echo "installing Python packages into $VENV" >&2
     "$VENV/bin/python" -m pip install -q --upgrade pip
     "$VENV/bin/python" -m pip install -q -r requirements.txt
     "$VENV/bin/python" -m pip install -q -r requirements-dev.txt
+    "$VENV/bin/python" -m pip install -q -r requirements-interfaces.txt
     "$VENV/bin/python" -m pip install -q --no-deps -r requirements-assets.txt
     "$VENV/bin/python" -m pip install -q "$PYOPENGL_FIX" 2>&1 | grep -v "dependency conflicts\|pyrender 0.1.45 requires" || true
     "$VENV/bin/python" -m pip install -q --no-deps --no-build-isolation -e .

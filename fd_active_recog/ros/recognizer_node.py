@@ -14,6 +14,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from builtin_interfaces.msg import Time as TimeMsg
 from geometry_msgs.msg import PoseStamped
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
@@ -53,6 +54,7 @@ from .conversions import (
 )
 from .node_main import Param, checked_parameter, declare_checked, spin_node
 from .qos import COMMAND, OVERRIDABLE, RESULT, SENSOR
+from .recognize_action import RecognizeActionServer, recognize_action_type
 
 
 class EpisodeError(Exception):
@@ -68,6 +70,10 @@ class ViewNotTakenError(EpisodeError):
 MAX_REFUSALS = 3
 # Seconds of camera poses kept: far more than pairing (pair_window) and stillness (settle_time) need.
 POSE_MEMORY_NS = 10 * 10**9
+
+
+def _never() -> bool:
+    return False
 
 
 class ShutdownError(EpisodeError):
@@ -199,6 +205,16 @@ class RecognizerNode(Node):
         self.steps_pub = self.create_publisher(String, "~/steps", copy(COMMAND), **OVERRIDABLE)
         self.create_service(Trigger, "~/recognize", self._on_recognize, callback_group=service)
         self._episode = threading.Lock()
+        self._cancelled = _never
+        self._last_stamp_ns: int | None = None  # the last view's image stamp, for the typed result's pose
+        # The typed action beside the Trigger service, where its interface package is installed.
+        action = recognize_action_type()
+        self._action = None if action is None else RecognizeActionServer(
+            self, action, self._episode_document, lambda: self._episode.acquire(blocking=False),
+            self._episode.release, self._result_pose, callback_group=service)
+        if action is None:
+            self.get_logger().info("fd_active_recog_interfaces is not installed: ~/recognize_episode (the typed "
+                                   "action) is not served, ~/recognize is")
         self._engine: Engine | None = None
         self._engine_key: tuple | None = None
         self._classes = None  # (path, mtime, ClassRecognizer)
@@ -222,7 +238,7 @@ class RecognizerNode(Node):
 
     @property
     def episode_running(self) -> bool:
-        """True while a `~/recognize` call is being served."""
+        """True while an episode (a `~/recognize` call or a `~/recognize_episode` goal) is being served."""
         return self._episode.locked()
 
     # -- sensor side ----------------------------------------------------------------------
@@ -340,6 +356,8 @@ class RecognizerNode(Node):
             while True:
                 if self._stopping.is_set():
                     raise ShutdownError("the node is shutting down")
+                if self._cancelled():
+                    raise EpisodeError("the recognize_episode goal was cancelled")
                 if self._tf_poses is not None and self._tf_pending:
                     self._poses_from_tf()  # TF may have caught up with images that arrived first
                 if moved_at is None:
@@ -445,23 +463,29 @@ class RecognizerNode(Node):
                                            "error": "an episode is already running; wait for its answer"})
             return response
         try:
-            doc = self._run_episode()
-            response.success = bool(doc["success"])
-        except (EpisodeError, FdError, ValueError) as exc:
-            self.get_logger().error(f"recognition failed: {exc}")
-            doc = {"success": False, "error": str(exc)}
-            response.success = False
-        except Exception as exc:  # noqa: BLE001 - a bug must fail this episode, not the node
-            self.get_logger().error(f"recognition failed on an internal error:\n{traceback.format_exc()}")
-            doc = {"success": False, "error": f"internal error: {type(exc).__name__}: {exc}"}
-            response.success = False
+            doc = self._episode_document()
         finally:
             self._episode.release()
+        response.success = bool(doc["success"])
         response.message = json.dumps(doc)
         return response
 
-    def _run_episode(self) -> dict:
+    def _episode_document(self, on_step=None, cancelled=None) -> dict:
+        """The JSON answer of one episode, failures included (the caller holds the episode lock)."""
+        try:
+            return self._run_episode(on_step, cancelled)
+        except (EpisodeError, FdError, ValueError) as exc:
+            self.get_logger().error(f"recognition failed: {exc}")
+            return {"success": False, "error": str(exc)}
+        except Exception as exc:  # noqa: BLE001 - a bug must fail this episode, not the node
+            self.get_logger().error(f"recognition failed on an internal error:\n{traceback.format_exc()}")
+            return {"success": False, "error": f"internal error: {type(exc).__name__}: {exc}"}
+        finally:
+            self._cancelled = _never
+
+    def _run_episode(self, on_step=None, cancelled=None) -> dict:
         t0 = time.perf_counter()
+        self._cancelled = cancelled or _never
         engine = self._get_engine()
         engine.reset()
         world = str(self._param("world_frame"))
@@ -482,6 +506,8 @@ class RecognizerNode(Node):
                 raise EpisodeError(mismatch)
             depth = self._depth_for(stamp, camera) if wants_depth else None
             step = engine.observe(image, camera, T, depth=depth)
+            if on_step is not None:
+                on_step(step)
             view = {"stamp_ns": stamp, "camera_pose": {"matrix": T.tolist()}, "flags": step.flags}
             if wants_depth:
                 view["depth"] = depth is not None
@@ -519,6 +545,7 @@ class RecognizerNode(Node):
             if nxt is None:
                 break
         result = engine.result()
+        self._last_stamp_ns = stamp
         doc = result_document(result, views, time.perf_counter() - t0, stop_reason)
         if str(self._param("class_model")):
             doc.update(self._classify(engine))
@@ -530,6 +557,12 @@ class RecognizerNode(Node):
                 self._tf_broadcaster.send(result.T_world_obj, world, frame, img_msg.header.stamp)
         self.get_logger().info(f"episode done: {doc['object']} ({doc['stop_reason']}, {len(views)} views)")
         return doc
+
+    def _result_pose(self, matrix) -> PoseStamped:
+        """The answer's object pose as a PoseStamped in world_frame, stamped with the last view's image."""
+        stamp = self._last_stamp_ns or 0
+        return pose_stamped(np.asarray(matrix, float), str(self._param("world_frame")),
+                            TimeMsg(sec=stamp // 10**9, nanosec=stamp % 10**9))
 
     def _publish_step(self, step, image: np.ndarray, img_msg: Image, stamp: int) -> None:
         # The image stamp lets offline replay of a bag pick exactly the views this episode used.

@@ -1,0 +1,79 @@
+"""The typed `~/recognize_episode` action (fd_active_recog_interfaces/action/Recognize), served
+beside the `~/recognize` Trigger service where the interface package is installed.
+
+The interface package is an ament_cmake package of its own (interfaces/ in the source tree):
+an ament_python package cannot generate message types. Where it is not built and sourced, the
+node serves the Trigger service alone and says so once at start. A goal runs the same episode
+as a Trigger call: feedback after every view, cancel at any wait (the episode stops where it
+is), and a typed result that also carries the Trigger's JSON answer.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from typing import Any
+
+ACTION_NAME = "~/recognize_episode"
+
+
+def recognize_action_type() -> Any | None:
+    """The Recognize action type, or None where fd_active_recog_interfaces is not installed."""
+    try:
+        from fd_active_recog_interfaces.action import Recognize
+    except ImportError:
+        return None
+    return Recognize
+
+
+class RecognizeActionServer:
+    """Serves `~/recognize_episode` with a node's episode runner.
+
+    `run_episode(on_step, cancelled)` runs one episode and returns the Trigger's JSON document;
+    it calls `on_step(step)` after each view and stops with an error once `cancelled()` is true.
+    `try_begin()` / `end()` hold the node's one-episode-at-a-time lock.
+    """
+
+    def __init__(self, node, action_type, run_episode: Callable, try_begin: Callable[[], bool],
+                 end: Callable[[], None], pose_stamped: Callable, callback_group=None) -> None:
+        from rclpy.action import ActionServer, CancelResponse, GoalResponse
+
+        self.node, self.action, self.run_episode = node, action_type, run_episode
+        self.try_begin, self.end, self.pose_stamped = try_begin, end, pose_stamped
+        self._cancel = CancelResponse.ACCEPT
+        self._accept, self._reject = GoalResponse.ACCEPT, GoalResponse.REJECT
+        self.server = ActionServer(node, action_type, ACTION_NAME, self._execute, goal_callback=self._on_goal,
+                                   cancel_callback=lambda _: self._cancel, callback_group=callback_group)
+
+    def _on_goal(self, _goal) -> Any:
+        # One episode at a time, whichever interface asked for it: a second goal is refused.
+        if not self.try_begin():
+            self.node.get_logger().warn("recognize_episode goal refused: an episode is already running")
+            return self._reject
+        return self._accept
+
+    def _execute(self, goal_handle) -> Any:
+        Result, Feedback = self.action.Result, self.action.Feedback
+        try:
+            def on_step(step) -> None:
+                best = step.classes[0] if step.classes else None
+                goal_handle.publish_feedback(Feedback(
+                    step=int(step.index), best_object=best["object"] if best else "",
+                    best_cost=float(best["cost"]) if best else 0.0, hypotheses=len(step.hypotheses)))
+
+            doc = self.run_episode(on_step, lambda: goal_handle.is_cancel_requested)
+        finally:
+            self.end()
+        result = Result(success=bool(doc.get("success")), object=doc.get("object") or "",
+                        score=float(doc.get("score") or 0.0), stop_reason=str(doc.get("stop_reason") or ""),
+                        views=len(doc.get("views", [])), json=json.dumps(doc))
+        pose = doc.get("object_pose")
+        if pose is not None:
+            result.object_pose = self.pose_stamped(pose["matrix"])
+        if goal_handle.is_cancel_requested:
+            goal_handle.canceled()
+        elif result.success:
+            goal_handle.succeed()
+        else:
+            goal_handle.abort()
+        return result
