@@ -19,6 +19,13 @@
     pair_window: 0.2          # s: an image with no pose of its stamp takes the pose interpolated between the
                               # poses around it, when both lie this close
     refine_pose: true         # refine the final pose: silhouettes, then ICP on depth (meshes from the database)
+    # Unset by default (then params_file's active.max_views and active.reachability hold); set any to override:
+    # max_views: 6
+    # reachability.elevation_min_deg: 10.0
+    # reachability.elevation_max_deg: 85.0
+    # reachability.azimuth_min_deg: -180.0
+    # reachability.azimuth_max_deg: 180.0
+    # reachability.distance: 0.45
     camera_pose_source: topic # topic (camera/pose) or tf (world_frame <- the image's frame_id; needs tf2_ros)
     object_frame: recognized_object  # TF frame of the recognised object, where tf2_ros is installed; "": none
     image_transport: raw      # raw (camera/image_raw) or compressed (camera/image_raw/compressed): one stream

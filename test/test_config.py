@@ -69,7 +69,11 @@ def test_every_shipped_parameter_file_equals_the_defaults():
         if path.name in checked:
             continue
         node, values = ros_parameter_file(path)
-        assert values == node_defaults(node), path.name
+        defaults = node_defaults(node)
+        # A ROS parameter file cannot say "unset": those parameters are named in its comments.
+        unset = [k for k, v in defaults.items() if v is None]
+        assert values == {k: v for k, v in defaults.items() if v is not None}, path.name
+        assert all(f"# {k}:" in path.read_text() for k in unset), (path.name, unset)
         checked.add(path.name)
     assert checked == {p.name for p in (ROOT / "config").glob("*.yaml")}
 
