@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.node import Node
 
 from ..errors import BagError
@@ -168,6 +169,11 @@ def play(path: str, rate: float = 1.0, start_offset: float = 0.0, loop: bool = F
         pass
     finally:
         reader.close()
+        # Reliable delivery needs the writer alive until the readers have acknowledged: a player
+        # that exits at once loses the last messages now and then.
+        if rclpy.ok():
+            for pub in pubs.values():
+                pub.wait_for_all_acked(Duration(seconds=2))
         node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
