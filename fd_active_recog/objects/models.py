@@ -63,8 +63,9 @@ class ObjectModel:
 
     def prepare_renders(self) -> None:
         """Build the silhouette mesh and its search copy now (up to about a second at 80k faces),
-        so that no recognition step pays for them."""
-        _ = self.silhouette_mesh.search_mesh
+        and load the compiled renderer, so that no recognition step pays for them."""
+        for mesh in {id(m): m for m in (self.silhouette_mesh, self.silhouette_mesh.search_mesh)}.values():
+            mesh.warm_up()
 
     def trimesh(self) -> trimesh.Trimesh:
         """The centred mesh as a trimesh object."""

@@ -137,6 +137,14 @@ class SilhouetteMesh:
             copy = smaller
         return copy
 
+    def warm_up(self) -> None:
+        """One small render, so that numba loads (or compiles) the renderer for these arrays now:
+        the first call in a process costs a few hundred milliseconds, which must not fall in a
+        recognition step."""
+        if len(self.faces):
+            self.render(make_transform(np.eye(3), [0.0, 0.0, 10.0 * self.radius + 1.0]),
+                        CameraIntrinsics(16, 16, 16.0, 16.0, 7.5, 7.5))
+
     def render(self, T_cam_mesh: np.ndarray, camera: CameraIntrinsics) -> Silhouette:
         """The silhouette of the mesh placed at T_cam_mesh (same rules as `rasterize_silhouette`)."""
         R, t = T_cam_mesh[:3, :3], T_cam_mesh[:3, 3]

@@ -87,7 +87,8 @@ def test_a_verification_never_renders_more_than_its_budget_and_repeats_itself(lo
     real_render = SilhouetteMesh.render
 
     def counted(self, T, cam):
-        renders[-1] += 1
+        if renders:  # the recognizer's warm-up render at start belongs to no verification
+            renders[-1] += 1
         return real_render(self, T, cam)
 
     monkeypatch.setattr(SilhouetteMesh, "render", counted)
