@@ -274,7 +274,8 @@ class Engine:
     def _decide(self, classes: list, views: int, T_world_cam: np.ndarray) -> tuple[StopReason | None, Plan | None]:
         stop, plan = self._stop_or_plan(classes, views, T_world_cam)
         settled = stop in SETTLING
-        if settled and views < min(self.params.min_views, self.params.max_views):
+        # Views set aside by the segmentation check confirm nothing: min_views counts evidence.
+        if settled and len(self.seen) < self.params.min_views and views < self.params.max_views:
             # The identity is settled, but one silhouette fixes depth only through its scale.
             current = T_world_cam[:3, 3] - classes[0][0].centre_world
             confirm = self.planner.confirm(self.visited, current / np.linalg.norm(current))

@@ -125,7 +125,7 @@ class SilhouetteMesh:
         # From the most faces down, each copy decimated from the one before (so that an 80k mesh
         # is decimated once), and checked against the full mesh; the last copy that passes is taken.
         for target in sorted(SEARCH_COPY_FACES, reverse=True):
-            if 2 * target > len(self.faces):
+            if 2 * target > len(self.faces) or target >= len(copy.faces):
                 continue
             v, f = fast_simplification.simplify(copy.vertices, copy.faces.astype(np.int32),
                                                 1 - target / len(copy.faces), agg=SEARCH_COPY_AGGRESSIVENESS)

@@ -79,7 +79,12 @@ class BagRecorderNode(Node):
 
     def _offered_qos(self, name: str) -> list:
         """The QoS profiles the publishers of `name` offer (rosbags `Qos`), as rosbag2 records them."""
-        return [rosbags_qos(info.qos_profile) for info in self.get_publishers_info_by_topic(name)]
+        if not self.context.ok():
+            return []  # shut down (Ctrl-C before any message): an empty bag has no publishers to ask
+        try:
+            return [rosbags_qos(info.qos_profile) for info in self.get_publishers_info_by_topic(name)]
+        except Exception:  # noqa: BLE001 - the graph went away mid-query; the bag is still written
+            return []
 
     def _callback(self, topic: str):
         name = self.resolve_topic_name(topic)

@@ -31,29 +31,42 @@ class RecognizeActionServer:
 
     `run_episode(on_step, cancelled)` runs one episode and returns the Trigger's JSON document;
     it calls `on_step(step)` after each view and stops with an error once `cancelled()` is true.
-    `try_begin()` / `end()` hold the node's one-episode-at-a-time lock.
+    `try_begin()` / `end()` take and give back the node's one-episode-at-a-time lock, `busy()`
+    says whether it is taken, and `wake()` wakes the episode's waits (to see a cancel at once).
     """
 
     def __init__(self, node, action_type, run_episode: Callable, try_begin: Callable[[], bool],
-                 end: Callable[[], None], pose_stamped: Callable, callback_group=None) -> None:
+                 end: Callable[[], None], busy: Callable[[], bool], wake: Callable[[], None],
+                 pose_stamped: Callable, callback_group=None) -> None:
         from rclpy.action import ActionServer, CancelResponse, GoalResponse
 
         self.node, self.action, self.run_episode = node, action_type, run_episode
-        self.try_begin, self.end, self.pose_stamped = try_begin, end, pose_stamped
+        self.try_begin, self.end, self.busy, self.wake = try_begin, end, busy, wake
+        self.pose_stamped = pose_stamped
         self._cancel = CancelResponse.ACCEPT
         self._accept, self._reject = GoalResponse.ACCEPT, GoalResponse.REJECT
         self.server = ActionServer(node, action_type, ACTION_NAME, self._execute, goal_callback=self._on_goal,
-                                   cancel_callback=lambda _: self._cancel, callback_group=callback_group)
+                                   cancel_callback=self._on_cancel, callback_group=callback_group)
 
     def _on_goal(self, _goal) -> Any:
-        # One episode at a time, whichever interface asked for it: a second goal is refused.
-        if not self.try_begin():
+        # One episode at a time, whichever interface asked for it: a goal during one is refused.
+        # The lock itself is taken in _execute: rclpy may accept a goal and never execute it
+        # (its client gone before the response), and a lock taken here would then stay taken.
+        if self.busy():
             self.node.get_logger().warn("recognize_episode goal refused: an episode is already running")
             return self._reject
         return self._accept
 
+    def _on_cancel(self, _goal_handle) -> Any:
+        self.wake()
+        return self._cancel
+
     def _execute(self, goal_handle) -> Any:
         Result, Feedback = self.action.Result, self.action.Feedback
+        if not self.try_begin():  # another episode began after the goal was accepted
+            goal_handle.abort()
+            return Result(success=False, json=json.dumps({"success": False, "error": "an episode is already "
+                                                          "running; wait for its answer"}))
         try:
             def on_step(step) -> None:
                 best = step.classes[0] if step.classes else None

@@ -211,7 +211,7 @@ class RecognizerNode(Node):
         action = recognize_action_type()
         self._action = None if action is None else RecognizeActionServer(
             self, action, self._episode_document, lambda: self._episode.acquire(blocking=False),
-            self._episode.release, self._result_pose, callback_group=service)
+            self._episode.release, self._episode.locked, self._wake, self._result_pose, callback_group=service)
         if action is None:
             self.get_logger().info("fd_active_recog_interfaces is not installed: ~/recognize_episode (the typed "
                                    "action) is not served, ~/recognize is")
@@ -233,6 +233,10 @@ class RecognizerNode(Node):
     def request_stop(self) -> None:
         """Shutdown is coming: every wait of a running episode ends now (its service call is answered)."""
         self._stopping.set()
+        self._wake()
+
+    def _wake(self) -> None:
+        """Wake the running episode's waits, to look at the stop and cancel flags now."""
         with self._lock:
             self._new_frame.notify_all()
 

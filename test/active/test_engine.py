@@ -163,3 +163,18 @@ def test_a_right_region_passes_the_check_and_the_check_can_be_turned_off(active_
             T_next = engine.next_view()
     with pytest.raises(ConfigError, match="min_overlap"):
         ActiveParams.from_dict({"segmentation_check": {"min_overlap": 1.5}})
+
+
+def test_a_view_set_aside_does_not_confirm_a_settled_first_view(active_db, active_models, camera):
+    engine = make_engine(active_db, ActiveParams(), models=active_models)
+    vcam = VirtualCamera(Truth(model(active_models, "cylinder"), np.eye(4)), camera, Reachability(),
+                         np.random.default_rng(0))
+    image, T = vcam.capture(camera_pose(np.zeros(3), np.array([0.5, 0.5, 0.7]), 0.45))  # settled at once
+    first = engine.observe(image, camera, T)
+    assert first.plan is not None and first.plan.confirming
+    image, T = vcam.capture(engine.next_view())
+    second = engine.observe(_painted_out(image, (20, 20)), camera, T)
+    assert second.flags["view_set_aside"] and not engine.done and engine.next_view() is not None
+    image, T = vcam.capture(engine.next_view())
+    engine.observe(image, camera, T)
+    assert engine.done and engine.result().object == "cylinder" and len(engine.seen) == 2
