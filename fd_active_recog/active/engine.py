@@ -22,9 +22,6 @@ from .hypotheses import HypothesisParams, HypothesisTracker
 from .nbv import Plan, Planner, PlannerKind, PlannerParams, Reachability, camera_pose
 from .stop_reasons import SETTLING, StopReason
 
-# Views in a row whose object region the segmentation check may set aside (see Engine.observe).
-MAX_SET_ASIDE_IN_A_ROW = 1
-
 
 @dataclass(frozen=True)
 class EpisodeParams:
@@ -149,7 +146,6 @@ class Engine:
         self._next: np.ndarray | None = None
         self.stop_reason: StopReason | None = None
         self.seen: list[tuple[View, Proposal]] = []  # the views some cue could use, with the first cue's proposal
-        self._set_aside_in_a_row = 0
         self._result: Result | None = None
 
     def set_truth(self, object_name: str, T_world_centred: np.ndarray) -> None:
@@ -189,8 +185,7 @@ class Engine:
         # joined to it) is set aside: no cue takes the view as evidence, and the planner moves
         # on. Not twice in a row, though: then the hypotheses, made from an earlier region, may
         # be what is wrong, and the costs must decide.
-        set_aside = disagrees and self._set_aside_in_a_row < MAX_SET_ASIDE_IN_A_ROW
-        self._set_aside_in_a_row = self._set_aside_in_a_row + 1 if set_aside else 0
+        set_aside = disagrees and not (self.steps and self.steps[-1].flags.get("view_set_aside", False))
         if disagrees:
             flags.update(segmentation_disagrees=True, view_set_aside=set_aside)
         if not set_aside:

@@ -32,7 +32,8 @@ class RecognizeActionServer:
     `run_episode(on_step, cancelled)` runs one episode and returns the Trigger's JSON document;
     it calls `on_step(step)` after each view and stops with an error once `cancelled()` is true.
     `try_begin()` / `end()` take and give back the node's one-episode-at-a-time lock, `busy()`
-    says whether it is taken, and `wake()` wakes the episode's waits (to see a cancel at once).
+    says whether it is taken, `wake()` wakes the episode's waits (to see a cancel at once), and
+    `pose_stamped(doc)` is the answer's object pose as a PoseStamped.
     """
 
     def __init__(self, node, action_type, run_episode: Callable, try_begin: Callable[[], bool],
@@ -80,9 +81,8 @@ class RecognizeActionServer:
         result = Result(success=bool(doc.get("success")), object=doc.get("object") or "",
                         score=float(doc.get("score") or 0.0), stop_reason=str(doc.get("stop_reason") or ""),
                         views=len(doc.get("views", [])), json=json.dumps(doc))
-        pose = doc.get("object_pose")
-        if pose is not None:
-            result.object_pose = self.pose_stamped(pose["matrix"])
+        if doc.get("object_pose") is not None:
+            result.object_pose = self.pose_stamped(doc)
         if goal_handle.is_cancel_requested:
             goal_handle.canceled()
         elif result.success:

@@ -206,7 +206,6 @@ class RecognizerNode(Node):
         self.create_service(Trigger, "~/recognize", self._on_recognize, callback_group=service)
         self._episode = threading.Lock()
         self._cancelled = _never
-        self._last_stamp_ns: int | None = None  # the last view's image stamp, for the typed result's pose
         # The typed action beside the Trigger service, where its interface package is installed.
         action = recognize_action_type()
         self._action = None if action is None else RecognizeActionServer(
@@ -549,7 +548,6 @@ class RecognizerNode(Node):
             if nxt is None:
                 break
         result = engine.result()
-        self._last_stamp_ns = stamp
         doc = result_document(result, views, time.perf_counter() - t0, stop_reason)
         if str(self._param("class_model")):
             doc.update(self._classify(engine))
@@ -562,10 +560,10 @@ class RecognizerNode(Node):
         self.get_logger().info(f"episode done: {doc['object']} ({doc['stop_reason']}, {len(views)} views)")
         return doc
 
-    def _result_pose(self, matrix) -> PoseStamped:
-        """The answer's object pose as a PoseStamped in world_frame, stamped with the last view's image."""
-        stamp = self._last_stamp_ns or 0
-        return pose_stamped(np.asarray(matrix, float), str(self._param("world_frame")),
+    def _result_pose(self, doc: dict) -> PoseStamped:
+        """An answer's object pose as a PoseStamped in world_frame, stamped with its last view's image."""
+        stamp = doc["views"][-1]["stamp_ns"]
+        return pose_stamped(np.asarray(doc["object_pose"]["matrix"], float), str(self._param("world_frame")),
                             TimeMsg(sec=stamp // 10**9, nanosec=stamp % 10**9))
 
     def _publish_step(self, step, image: np.ndarray, img_msg: Image, stamp: int) -> None:

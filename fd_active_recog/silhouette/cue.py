@@ -25,7 +25,7 @@ from .database import Database
 from .match import constrained_fit, pose_search
 from .recognizer import RecognizerParams, SceneContour, SingleViewRecognizer, ViewResult
 from .refine import ObservedView, RefineParams, refine_pose
-from .verify import MomentMatchedFit, silhouette_moments, touches_border, undistorted_mask
+from .verify import MomentMatchedFit, touches_border, undistorted_mask
 
 
 @dataclass
@@ -195,25 +195,25 @@ def region_agreement(seen: ObservedView, hypotheses: Sequence[Hypothesis], model
     prediction the region lies far from, differs from in area by more than the limits, or that
     stays clear of the image border while the region reaches it. None without predictions."""
     mask = undistorted_mask(seen.mask, seen.camera)
-    area, centroid = silhouette_moments(mask)
     cut = touches_border(seen.mask)
+    fits: dict[int, MomentMatchedFit] = {}  # one per object: each holds the region's moments
     best = None
     for h in hypotheses[: params.hypotheses]:
         model = models[h.object_index] if h.object_index < len(models) else None
         if model is None:
             continue
+        if h.object_index not in fits:
+            fits[h.object_index] = MomentMatchedFit(model, mask, seen.camera, cut_by_border=cut)
+        fit = fits[h.object_index]
         T_cam_centred = seen.T_cam_world @ make_transform(h.R_world_obj, h.centre_world)
-        predicted = model.silhouette_mesh.search_mesh.render(T_cam_centred, seen.camera)
+        predicted = fit.silhouette(T_cam_centred)
         if predicted.area == 0:
             continue  # predicted out of view: this hypothesis says nothing about the region
         p_area, p_centroid = predicted.moments()
         radius = np.sqrt(p_area / np.pi)
-        plausible = (np.linalg.norm(centroid - p_centroid) <= params.max_offset * radius
-                     and 1 / params.max_area_ratio <= area / p_area <= params.max_area_ratio
+        plausible = (np.linalg.norm(fit.centroid - p_centroid) <= params.max_offset * radius
+                     and 1 / params.max_area_ratio <= fit.area / p_area <= params.max_area_ratio
                      and not (cut and not predicted.touches_border()))
-        overlap = 0.0
-        if plausible:
-            fit = MomentMatchedFit(model, mask, seen.camera, cut_by_border=cut)
-            overlap = fit.iou(fit.matched(T_cam_centred))
+        overlap = fit.iou(fit.matched(T_cam_centred, predicted)) if plausible else 0.0
         best = overlap if best is None else max(best, overlap)
     return best

@@ -159,19 +159,21 @@ class MomentMatchedFit:
         self.renders = 0  # since the last search began
         self.total_renders = 0
 
-    def _silhouette(self, T_cam_centred: np.ndarray) -> Silhouette:
+    def silhouette(self, T_cam_centred: np.ndarray) -> Silhouette:
+        """The mesh's silhouette at a pose (its search copy's; counted)."""
         self.renders += 1
         self.total_renders += 1
         return self.model.silhouette_mesh.search_mesh.render(T_cam_centred, self.camera)
 
-    def matched(self, T_cam_centred: np.ndarray) -> np.ndarray:
+    def matched(self, T_cam_centred: np.ndarray, rendered: Silhouette | None = None) -> np.ndarray:
         """The pose moved so that its silhouette's centroid (and area, unless the distance is
         known) is the observed one's, to first order: depth scales as the root of the area. Where
-        the moments are unusable, only a known distance is imposed."""
+        the moments are unusable, only a known distance is imposed. `rendered`: the silhouette
+        at T_cam_centred, when the caller has it already."""
         held = T_cam_centred if self.distance is None else keep_distance(T_cam_centred, np.eye(4), self.distance)
         if not self.usable:
             return held
-        rendered = self._silhouette(T_cam_centred)
+        rendered = rendered if rendered is not None else self.silhouette(T_cam_centred)
         area, centroid = rendered.moments()
         if area == 0 or rendered.touches_border():
             return held
@@ -184,11 +186,11 @@ class MomentMatchedFit:
     def probe_silhouettes(self, T_cam_centred: np.ndarray) -> list[Silhouette]:
         """Silhouettes of a pose as seen here and turned by each of PROBE_TURNS about its centre."""
         R, t = T_cam_centred[:3, :3], T_cam_centred[:3, 3]
-        return [self._silhouette(make_transform(P @ R, t)) for P in PROBE_TURNS]
+        return [self.silhouette(make_transform(P @ R, t)) for P in PROBE_TURNS]
 
     def iou(self, T_cam_centred: np.ndarray) -> float:
         """Overlap of the silhouette at a pose with the observed one."""
-        return self._silhouette(T_cam_centred).iou(self.observed, self.observed_area)
+        return self.silhouette(T_cam_centred).iou(self.observed, self.observed_area)
 
     def search(self, T_cam_centred: np.ndarray, rotation_step_deg: float, levels: int,
                max_renders: int) -> tuple[np.ndarray, float]:
