@@ -116,7 +116,11 @@ def test_makehuman_variable_values_at_anchor_points():
 @given(others=st.fixed_dictionaries({name: unit for name in MODIFIERS if name != "height"}))
 def test_height_grows_monotonically(prior, others):
     heights = [height(prior.vertices({**others, "height": h})) for h in np.linspace(0.0, 1.0, 5)]
-    assert np.all(np.diff(heights) > 0.005), heights
+    # Never shorter for a larger height, and taller through the max-height targets. Below 0.5 the
+    # min-height targets act, and MakeHuman's are nearly empty in some corners (its
+    # female-old-maxmuscle-maxweight-minheight target moves 1,788 vertices by millimetres), so
+    # there the body may keep its height.
+    assert np.all(np.diff(heights) > -1e-9) and np.all(np.diff(heights[2:]) > 0.005), heights
 
 
 def test_gender_zero_and_one_differ(prior):
