@@ -17,6 +17,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from ..config import checked_value
 from ..errors import ConfigError, FdError
+from .heap import bound_heap_growth
 
 
 @dataclass(frozen=True)
@@ -81,6 +82,7 @@ def spin_node(factory, args: list[str] | None = None) -> int:
     while a call is served (`episode_running`), and then everything is destroyed. A bad parameter
     or config at start is one line on stderr and exit status 2.
     """
+    bound_heap_growth()  # before the first frame arrives: see heap.py
     rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     stop = threading.Event()

@@ -52,6 +52,7 @@ from .conversions import (
     pose_to_matrix,
     stamp_ns,
 )
+from .heap import trim_heap
 from .node_main import Param, checked_parameter, declare_checked, spin_node
 from .qos import COMMAND, OVERRIDABLE, RESULT, SENSOR
 from .recognize_action import RecognizeActionServer, recognize_action_type
@@ -485,6 +486,10 @@ class RecognizerNode(Node):
             return {"success": False, "error": f"internal error: {type(exc).__name__}: {exc}"}
         finally:
             self._cancelled = _never
+            # Between episodes, not in one: a node that runs for days keeps its memory flat.
+            trimmed_ms = trim_heap()
+            if trimmed_ms is not None:
+                self.get_logger().debug(f"freed heap returned to the system in {trimmed_ms:.1f} ms")
 
     def _run_episode(self, on_step=None, cancelled=None) -> dict:
         t0 = time.perf_counter()
