@@ -28,18 +28,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from common import rss_mb  # noqa: E402
+
 from fd_active_recog.io.pose_pairing import same_view  # noqa: E402
 from fd_active_recog.paths import cache_dir, default_config_path  # noqa: E402
 from fd_active_recog.ros.node_main import child_ros_env  # noqa: E402
 from fd_active_recog.silhouette.database import load_or_build  # noqa: E402
-
-
-def rss_mb(pid: int) -> float:
-    """Resident memory of a process, MB."""
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024
-    return float("nan")
 
 
 def main() -> None:

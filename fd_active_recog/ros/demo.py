@@ -38,11 +38,26 @@ def episode_picture(images: list[np.ndarray], steps: list[dict], truth: str, ans
     return np.vstack([banner, strip])
 
 
-def run_demo(db_path: Path, config: Path, obj: str, seed: int, planner: str, picture: Path,
-             arm_parameters: dict | None = None) -> dict:
-    """Start both nodes, run one episode, print and return the verdict, write the picture.
+def demo_domain() -> int:
+    """The ROS domain of this process's demo nodes."""
+    return 100 + os.getpid() % 100
 
-    `arm_parameters` are more ROS parameters of the simulated arm (e.g. motion_delay, pose_rate)."""
+
+def start_recognizer(db_path: Path, planner: str, seed: int) -> subprocess.Popen:
+    """The recognizer node as a process of its own in the demo's domain."""
+    exe = Path(sys.executable).parent
+    return subprocess.Popen([str(exe / "fd-recognizer"), "--ros-args", "-p", f"database:={db_path}",
+                             "-p", f"planner:={planner}", "-p", f"seed:={seed}"],
+                            env=child_ros_env(demo_domain()), start_new_session=True)
+
+
+def run_demo(db_path: Path, config: Path, obj: str, seed: int, planner: str, picture: Path,
+             arm_parameters: dict | None = None, recognizer: subprocess.Popen | None = None) -> dict:
+    """Start the nodes, run one episode, print and return the verdict, write the picture.
+
+    `arm_parameters` are more ROS parameters of the simulated arm (e.g. motion_delay, pose_rate).
+    A `recognizer` already running (`start_recognizer`) serves the episode and is left running;
+    otherwise one is started for it and stopped after it."""
     import rclpy
     from sensor_msgs.msg import Image
     from std_msgs.msg import String
@@ -50,7 +65,7 @@ def run_demo(db_path: Path, config: Path, obj: str, seed: int, planner: str, pic
 
     from .qos import COMMAND
 
-    domain = 100 + os.getpid() % 100
+    domain = demo_domain()
     env = child_ros_env(domain)
     exe = Path(sys.executable).parent
     procs = [
@@ -58,9 +73,9 @@ def run_demo(db_path: Path, config: Path, obj: str, seed: int, planner: str, pic
                           "-p", f"seed:={seed}",
                           *[a for k, v in (arm_parameters or {}).items() for a in ("-p", f"{k}:={v}")]],
                          env=env, start_new_session=True),
-        subprocess.Popen([str(exe / "fd-recognizer"), "--ros-args", "-p", f"database:={db_path}",
-                          "-p", f"planner:={planner}", "-p", f"seed:={seed}"], env=env, start_new_session=True),
     ]
+    if recognizer is None:
+        procs.append(start_recognizer(db_path, planner, seed))
     ctx = rclpy.Context()
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE",) if k in env})
     rclpy.init(context=ctx, domain_id=domain)
@@ -115,6 +130,8 @@ def run_demo(db_path: Path, config: Path, obj: str, seed: int, planner: str, pic
     verdict["next_view_latency_ms"] = [v["next_view_latency_ms"] for v in answer.get("views", [])
                                        if "next_view_latency_ms" in v]
     verdict["episode_ms"] = answer.get("timings_ms", {}).get("episode")
+    # Where a view's time went inside the engine (recognize, update, planning, total), per step.
+    verdict["step_timings_ms"] = answer.get("timings_ms", {}).get("steps", [])
     picture.parent.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(picture), cv2.cvtColor(episode_picture(debug, steps, gt.get("object"), answer),
                                            cv2.COLOR_RGB2BGR))
