@@ -11,10 +11,13 @@ is), and a typed result that also carries the Trigger's JSON answer.
 from __future__ import annotations
 
 import json
+import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
 ACTION_NAME = "~/recognize_episode"
+PENDING_S = 5.0  # how long an accepted goal may wait for its execution before it stops blocking others
 
 
 def recognize_action_type() -> Any | None:
@@ -44,6 +47,8 @@ class RecognizeActionServer:
         self.node, self.action, self.run_episode = node, action_type, run_episode
         self.try_begin, self.end, self.busy, self.wake = try_begin, end, busy, wake
         self.pose_stamped = pose_stamped
+        self._pending_lock = threading.Lock()
+        self._pending_until = 0.0  # steady clock: an accepted goal not yet executed holds its place until then
         self._cancel = CancelResponse.ACCEPT
         self._accept, self._reject = GoalResponse.ACCEPT, GoalResponse.REJECT
         self.server = ActionServer(node, action_type, ACTION_NAME, self._execute, goal_callback=self._on_goal,
@@ -53,9 +58,13 @@ class RecognizeActionServer:
         # One episode at a time, whichever interface asked for it: a goal during one is refused.
         # The lock itself is taken in _execute: rclpy may accept a goal and never execute it
         # (its client gone before the response), and a lock taken here would then stay taken.
-        if self.busy():
-            self.node.get_logger().warn("recognize_episode goal refused: an episode is already running")
-            return self._reject
+        # Until then the accepted goal is pending, for at most PENDING_S, so that a second goal
+        # sent right after the first is refused too rather than accepted and then aborted.
+        with self._pending_lock:
+            if self.busy() or time.monotonic() < self._pending_until:
+                self.node.get_logger().warn("recognize_episode goal refused: an episode is already running")
+                return self._reject
+            self._pending_until = time.monotonic() + PENDING_S
         return self._accept
 
     def _on_cancel(self, _goal_handle) -> Any:
@@ -64,7 +73,10 @@ class RecognizeActionServer:
 
     def _execute(self, goal_handle) -> Any:
         Result, Feedback = self.action.Result, self.action.Feedback
-        if not self.try_begin():  # another episode began after the goal was accepted
+        began = self.try_begin()
+        with self._pending_lock:  # after the lock is taken: no moment with neither
+            self._pending_until = 0.0
+        if not began:  # a Trigger call began an episode after the goal was accepted
             goal_handle.abort()
             return Result(success=False, json=json.dumps({"success": False, "error": "an episode is already "
                                                           "running; wait for its answer"}))
