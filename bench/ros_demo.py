@@ -16,6 +16,7 @@ import argparse
 import json
 import os
 import signal
+import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -54,6 +55,8 @@ def main() -> None:
     try:
         with tempfile.TemporaryDirectory() as tmp:
             for k in range(args.placements):
+                if recognizer is not None and recognizer.poll() is not None:
+                    raise SystemExit(f"the recognizer exited with {recognizer.returncode} before placement {k}")
                 obj = names[int(rng.integers(len(names)))]
                 seed = int(rng.integers(1 << 16))
                 v = run_demo(db_path, config, obj, seed, args.planner, Path(tmp) / f"{k}.png", arm, recognizer)
@@ -66,7 +69,11 @@ def main() -> None:
     finally:
         if recognizer is not None and recognizer.poll() is None:
             os.killpg(recognizer.pid, signal.SIGINT)
-            recognizer.wait(timeout=10)
+            try:
+                recognizer.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                os.killpg(recognizer.pid, signal.SIGKILL)
+                recognizer.wait()
     lat = [x for v in results for x in v["next_view_latency_ms"]]
     seg = [v["segmentation_iou"] for v in results if v["segmentation_iou"] is not None]
     summary = {

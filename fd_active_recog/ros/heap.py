@@ -21,13 +21,18 @@ FRAME_MMAP_THRESHOLD = 512 * 1024  # below a 640x480 frame (900 kB), above a 640
 
 
 def _glibc():
-    name = ctypes.util.find_library("c")
-    try:
-        libc = ctypes.CDLL(name) if name else None
-    except OSError:
-        return None
-    # glibc only: musl and macOS have neither call, and their allocators behave otherwise.
-    return libc if libc is not None and hasattr(libc, "malloc_trim") and hasattr(libc, "mallopt") else None
+    # libc.so.6 first: find_library runs ldconfig in a subprocess.
+    for name in ("libc.so.6", ctypes.util.find_library("c")):
+        try:
+            libc = ctypes.CDLL(name) if name else None
+        except OSError:
+            continue
+        # glibc only: musl and macOS have neither call, and their allocators behave otherwise.
+        if libc is not None and hasattr(libc, "malloc_trim") and hasattr(libc, "mallopt"):
+            libc.malloc_trim.argtypes = [ctypes.c_size_t]
+            libc.mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
+            return libc
+    return None
 
 
 _LIBC = _glibc()

@@ -59,7 +59,8 @@ class RecognizeActionServer:
         # The lock itself is taken in _execute: rclpy may accept a goal and never execute it
         # (its client gone before the response), and a lock taken here would then stay taken.
         # Until then the accepted goal is pending, for at most PENDING_S, so that a second goal
-        # sent right after the first is refused too rather than accepted and then aborted.
+        # sent right after the first is refused too rather than accepted and then aborted. (A
+        # Trigger call in that window still wins the lock, and the goal is then aborted.)
         with self._pending_lock:
             if self.busy() or time.monotonic() < self._pending_until:
                 self.node.get_logger().warn("recognize_episode goal refused: an episode is already running")

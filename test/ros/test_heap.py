@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import ctypes
 import json
+import os
 import subprocess
 import sys
 import textwrap
@@ -44,13 +46,22 @@ PROBE = textwrap.dedent("""
 
 
 def _probe(mode: str) -> dict:
-    done = subprocess.run([sys.executable, "-c", PROBE, mode], capture_output=True, text=True, timeout=60)
+    # The allocator's own environment settings would decide the default case: left out.
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_") and k != "GLIBC_TUNABLES"}
+    done = subprocess.run([sys.executable, "-c", PROBE, mode], capture_output=True, text=True, timeout=60, env=env)
     assert done.returncode == 0, done.stderr
     return json.loads(done.stdout)
 
 
-glibc_only = pytest.mark.skipif(not sys.platform.startswith("linux") or trim_heap() is None,
-                                reason="glibc's malloc only")
+def _has_mallinfo2() -> bool:
+    try:
+        return hasattr(ctypes.CDLL("libc.so.6"), "mallinfo2")  # glibc >= 2.33
+    except OSError:
+        return False
+
+
+glibc_only = pytest.mark.skipif(not sys.platform.startswith("linux") or trim_heap() is None or not _has_mallinfo2(),
+                                reason="glibc >= 2.33 only")
 
 
 @glibc_only
