@@ -14,9 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import signal
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -31,6 +28,7 @@ from common import rss_mb  # noqa: E402
 from fd_active_recog.objects.models import load_objects_config  # noqa: E402
 from fd_active_recog.paths import cache_dir, default_config_path  # noqa: E402
 from fd_active_recog.ros.demo import run_demo, start_recognizer  # noqa: E402
+from fd_active_recog.ros.node_main import stop_node_processes  # noqa: E402
 from fd_active_recog.silhouette.database import load_or_build  # noqa: E402
 
 
@@ -67,13 +65,8 @@ def main() -> None:
                 results.append(v)
                 print(json.dumps(v), flush=True)
     finally:
-        if recognizer is not None and recognizer.poll() is None:
-            os.killpg(recognizer.pid, signal.SIGINT)
-            try:
-                recognizer.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                os.killpg(recognizer.pid, signal.SIGKILL)
-                recognizer.wait()
+        if recognizer is not None:
+            stop_node_processes([recognizer])
     lat = [x for v in results for x in v["next_view_latency_ms"]]
     seg = [v["segmentation_iou"] for v in results if v["segmentation_iou"] is not None]
     summary = {

@@ -16,7 +16,6 @@ import argparse
 import itertools
 import json
 import os
-import signal
 import subprocess
 import sys
 import tempfile
@@ -32,7 +31,7 @@ from common import rss_mb  # noqa: E402
 
 from fd_active_recog.io.pose_pairing import same_view  # noqa: E402
 from fd_active_recog.paths import cache_dir, default_config_path  # noqa: E402
-from fd_active_recog.ros.node_main import child_ros_env  # noqa: E402
+from fd_active_recog.ros.node_main import child_ros_env, stop_node_processes  # noqa: E402
 from fd_active_recog.silhouette.database import load_or_build  # noqa: E402
 
 
@@ -97,14 +96,7 @@ def main() -> None:
         finally:
             node.destroy_node()
             rclpy.shutdown(context=ctx)
-            for p in (camera, recognizer):
-                if p.poll() is None:
-                    os.killpg(p.pid, signal.SIGINT)
-            for p in (camera, recognizer):
-                try:
-                    p.wait(timeout=10)
-                except subprocess.TimeoutExpired:
-                    os.killpg(p.pid, signal.SIGKILL)
+            stop_node_processes([camera, recognizer])
     lat = [x for r in results for x in r["next_view_latency_ms"]]
     tenth = memory[min(9, len(memory) - 1)] if memory else float("nan")
     print(json.dumps({

@@ -5,13 +5,12 @@ from __future__ import annotations
 import itertools
 import json
 import os
-import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-from fd_active_recog.ros.node_main import child_ros_env
+from fd_active_recog.ros.node_main import child_ros_env, stop_node_processes
 
 BIN = Path(sys.executable).parent
 _domains = itertools.count((os.getpid() * 7) % 60 + 20)
@@ -46,13 +45,7 @@ class RosSession:
         return proc
 
     def stop(self, proc: subprocess.Popen) -> None:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGINT)
-            try:
-                proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait()
+        stop_node_processes([proc], timeout=5)
 
     def wait_for_message(self, topic: str, msg_type, timeout: float = 30.0) -> None:
         """Block until one message arrives on `topic` (a freshly started node is up and publishing)."""

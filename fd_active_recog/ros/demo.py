@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -17,7 +16,7 @@ import numpy as np
 from ..geometry.frames import rotation_angle_deg
 from ..io.messages import image_to_array
 from ..io.pose_pairing import same_view
-from .node_main import child_ros_env
+from .node_main import child_ros_env, stop_node_processes
 
 
 def episode_picture(images: list[np.ndarray], steps: list[dict], truth: str, answer: dict) -> np.ndarray:
@@ -106,14 +105,7 @@ def run_demo(db_path: Path, config: Path, obj: str, seed: int, planner: str, pic
     finally:
         node.destroy_node()
         rclpy.shutdown(context=ctx)
-        for p in procs:
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGINT)
-        for p in procs:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
+        stop_node_processes(procs)
     gt = truth[-1] if truth else {}
     verdict = {"truth": gt.get("object"), "recognised": answer.get("object"),
                "correct": answer.get("object") == gt.get("object"), "success": answer.get("success"),

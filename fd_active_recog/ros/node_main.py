@@ -138,3 +138,21 @@ def child_ros_env(domain: int) -> dict:
     if profile.exists():
         env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
     return env
+
+
+def stop_node_processes(procs, timeout: float = 10.0) -> None:
+    """Stop node processes started in sessions of their own (`start_new_session`): SIGINT to each
+    group still running, then SIGKILL to those not gone within `timeout` seconds in all."""
+    import os
+    import subprocess
+
+    for p in procs:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGINT)
+    deadline = time.monotonic() + timeout
+    for p in procs:
+        try:
+            p.wait(timeout=max(deadline - time.monotonic(), 0.0))
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
