@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NoReturn
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -69,8 +71,49 @@ def checked_parameter(spec: dict[str, Param], name: str, value: Any) -> Any:
     return v
 
 
+class ComputeGate:
+    """Holds `spin_node`'s executor while a thread computes, so that the computation has the interpreter to itself.
+
+    rclpy's executor runs Python for every message it takes (a wait set, a dispatch, the callback:
+    about a millisecond each with 30 Hz image, depth and pose streams). Each time the engine's
+    numpy and OpenCV calls release the GIL, the executor's threads take it, and the engine waits
+    to get it back: a view that costs 5 ms offline took 50-330 ms in the node. While the gate is
+    held, messages wait in their DDS queues (keep-last: at worst the oldest frames of a long
+    computation are dropped) and service calls wait their turn.
+    """
+
+    def __init__(self) -> None:
+        self.open = threading.Event()  # set: the executor may spin
+        self.open.set()
+        self._holders = 0
+        self._lock = threading.Lock()
+
+    @contextmanager
+    def held(self) -> Iterator[None]:
+        """The executor does not start a spin while this block runs (nested and concurrent holds count)."""
+        with self._lock:
+            self._holders += 1
+            self.open.clear()
+        try:
+            yield
+        finally:
+            with self._lock:
+                self._holders -= 1
+                if self._holders == 0:
+                    self.open.set()
+
+
 # After SIGINT or SIGTERM, how long the node may still spin to answer a call in progress.
 DRAIN_SECONDS = 0.8
+
+
+def spin_while(executor, running: Callable[[], bool], gate: threading.Event | None = None) -> None:
+    """Spin `executor` while `running()`, in short spins, starting none while `gate` is clear
+    (a node's `spin_gate`, ComputeGate.open)."""
+    # Short spins keep the calling thread in Python, where a signal handler runs.
+    while running():
+        if gate is None or gate.wait(0.1):
+            executor.spin_once(timeout_sec=0.1)
 
 
 def spin_node(factory, args: list[str] | None = None) -> int:
@@ -95,9 +138,7 @@ def spin_node(factory, args: list[str] | None = None) -> int:
             return 2
         executor = MultiThreadedExecutor(num_threads=4)
         executor.add_node(node)
-        # Short spins keep the main thread in Python, where the signal handler runs.
-        while rclpy.ok() and not stop.is_set():
-            executor.spin_once(timeout_sec=0.1)
+        spin_while(executor, lambda: rclpy.ok() and not stop.is_set(), getattr(node, "spin_gate", None))
         if hasattr(node, "request_stop"):
             node.request_stop()
         deadline = time.monotonic() + DRAIN_SECONDS
@@ -121,6 +162,20 @@ def spin_node(factory, args: list[str] | None = None) -> int:
         if rclpy.ok():
             rclpy.shutdown()
     return 0
+
+
+def node_process_main(factory, args: list[str] | None = None) -> NoReturn:
+    """A node process's whole life: `spin_node`, then the process ends at once with its status.
+
+    Everything the node holds is released by then (node destroyed, rclpy shut down, which also
+    flushes ROS logging). What is skipped is the interpreter's finalisation, which tears down
+    every imported module (numpy, scipy, OpenCV, numba, trimesh...) and took 0.7-1.3 s, past the
+    1 s in which a node stopped mid-episode must exit.
+    """
+    rc = spin_node(factory, args)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(rc)
 
 
 def child_ros_env(domain: int) -> dict:

@@ -12,6 +12,7 @@ from collections import deque
 from copy import copy
 from dataclasses import replace
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
@@ -53,7 +54,7 @@ from .conversions import (
     stamp_ns,
 )
 from .heap import trim_heap
-from .node_main import Param, checked_parameter, declare_checked, spin_node
+from .node_main import ComputeGate, Param, checked_parameter, declare_checked, node_process_main
 from .qos import COMMAND, OVERRIDABLE, RESULT, SENSOR
 from .recognize_action import RecognizeActionServer, recognize_action_type
 
@@ -207,6 +208,8 @@ class RecognizerNode(Node):
         self.create_service(Trigger, "~/recognize", self._on_recognize, callback_group=service)
         self._episode = threading.Lock()
         self._cancelled = _never
+        self._compute = ComputeGate()
+        self.spin_gate = self._compute.open  # spin_node holds its executor while a view is computed
         # The typed action beside the Trigger service, where its interface package is installed.
         action = recognize_action_type()
         self._action = None if action is None else RecognizeActionServer(
@@ -513,14 +516,15 @@ class RecognizerNode(Node):
             if mismatch:
                 raise EpisodeError(mismatch)
             depth = self._depth_for(stamp, camera) if wants_depth else None
-            step = engine.observe(image, camera, T, depth=depth)
+            with self._compute.held():
+                step = engine.observe(image, camera, T, depth=depth)
+                nxt = engine.next_view()
             if on_step is not None:
                 on_step(step)
             view = {"stamp_ns": stamp, "camera_pose": {"matrix": T.tolist()}, "flags": step.flags}
             if wants_depth:
                 view["depth"] = depth is not None
             views.append(view)
-            nxt = engine.next_view()
             if nxt is None:
                 self._publish_step(step, image, img_msg, stamp)
                 break
@@ -539,10 +543,11 @@ class RecognizerNode(Node):
                 try:
                     stamp, img_msg, T, arrived = self._wait_for_view(
                         requested_at, float(self._param("move_timeout")), T, nxt, taken)
-                    break
+                                break
                 except ViewNotTakenError as exc:
                     # The same view never counts twice: that direction is out of the arm's reach.
-                    nxt = engine.refuse_request() if refusals < MAX_REFUSALS else None
+                    with self._compute.held():
+                        nxt = engine.refuse_request() if refusals < MAX_REFUSALS else None
                     self.get_logger().warn(f"next view not taken ({exc}): "
                                            + ("requesting another" if nxt is not None else "the episode ends"))
                     if nxt is None:
@@ -621,6 +626,6 @@ def debug_overlay(image: np.ndarray, engine: Engine, img_msg: Image) -> Image:
     return array_to_image(canvas, "rgb8", img_msg.header.frame_id, img_msg.header.stamp)
 
 
-def main(args: list[str] | None = None) -> int:
+def main(args: list[str] | None = None) -> NoReturn:
     """Console entry point (`fd-recognizer`, `ros2 run fd_active_recog recognizer`)."""
-    return spin_node(RecognizerNode, args)
+    node_process_main(RecognizerNode, args)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import threading
 import time
+from typing import NoReturn
 
 import numpy as np
 
@@ -25,7 +26,7 @@ from ..geometry.frames import make_transform, random_rotation
 from ..geometry.viewsphere import view_sphere_for_count
 from ..io.pose_pairing import interpolate_pose
 from .camera_source import CameraSourceNode
-from .node_main import Param, spin_node
+from .node_main import Param, node_process_main
 
 
 class VirtualCameraNode(CameraSourceNode):
@@ -117,6 +118,6 @@ class Motion:
         return interpolate_pose(self._from, self._to, x * x * (3.0 - 2.0 * x))
 
 
-def main(args: list[str] | None = None) -> int:
+def main(args: list[str] | None = None) -> NoReturn:
     """Console entry point (`fd-virtual-camera`, `ros2 run fd_active_recog virtual_camera`)."""
-    return spin_node(VirtualCameraNode, args)
+    node_process_main(VirtualCameraNode, args)
