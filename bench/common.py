@@ -90,3 +90,14 @@ def rss_mb(pid: int) -> float:
         if line.startswith("VmRSS:"):
             return int(line.split()[1]) / 1024
     return float("nan")
+
+
+def latency_summary(results: list[dict]) -> dict:
+    """Median and p95 of the image-to-`next_view` latency over per-episode results' lists, and
+    of its part spent waiting for the poses that showed the camera still."""
+    out = {}
+    for key in ("next_view_latency_ms", "pose_wait_ms"):
+        x = [v for r in results for v in r.get(key, [])]
+        out[f"{key}_median"] = float(np.median(x)) if x else None
+        out[f"{key}_p95"] = float(np.percentile(x, 95)) if x else None
+    return out

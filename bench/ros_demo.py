@@ -23,7 +23,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from common import rss_mb  # noqa: E402
+from common import latency_summary, rss_mb  # noqa: E402
 
 from fd_active_recog.objects.models import load_objects_config  # noqa: E402
 from fd_active_recog.paths import cache_dir, default_config_path  # noqa: E402
@@ -67,7 +67,6 @@ def main() -> None:
     finally:
         if recognizer is not None:
             stop_node_processes([recognizer])
-    lat = [x for v in results for x in v["next_view_latency_ms"]]
     seg = [v["segmentation_iou"] for v in results if v["segmentation_iou"] is not None]
     summary = {
         "placements": len(results),
@@ -77,8 +76,7 @@ def main() -> None:
         "placements_with_a_repeated_view": int(sum(v["repeated_views"] > 0 for v in results)),
         "views_set_aside": int(sum(v["views_set_aside"] for v in results)),
         "mean_episode_s": float(np.mean([v["episode_ms"] or 0 for v in results]) / 1e3),
-        "next_view_latency_ms_median": float(np.median(lat)) if lat else None,
-        "next_view_latency_ms_p95": float(np.percentile(lat, 95)) if lat else None,
+        **latency_summary(results),
         "segmentation_iou_median": float(np.median(seg)) if seg else None,
         "median_rotation_error_deg": float(np.median([v["rotation_error_deg"] for v in results
                                                       if "rotation_error_deg" in v])),

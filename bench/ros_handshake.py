@@ -27,7 +27,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from common import rss_mb  # noqa: E402
+from common import latency_summary, rss_mb  # noqa: E402
 
 from fd_active_recog.io.pose_pairing import same_view  # noqa: E402
 from fd_active_recog.paths import cache_dir, default_config_path  # noqa: E402
@@ -89,6 +89,8 @@ def main() -> None:
                         "stop_reason": doc.get("stop_reason"), "error": doc.get("error"),
                         "next_view_latency_ms": [v["next_view_latency_ms"] for v in doc.get("views", [])
                                                  if "next_view_latency_ms" in v],
+                        "pose_wait_ms": [v["pose_wait_ms"] for v in doc.get("views", []) if "pose_wait_ms" in v],
+                        "step_timings_ms": doc.get("timings_ms", {}).get("steps", []),
                         "episode_ms": doc.get("timings_ms", {}).get("episode"), "rss_mb": rss_mb(recognizer.pid)}
                 results.append(line)
                 memory.append(line["rss_mb"])
@@ -97,7 +99,6 @@ def main() -> None:
             node.destroy_node()
             rclpy.shutdown(context=ctx)
             stop_node_processes([camera, recognizer])
-    lat = [x for r in results for x in r["next_view_latency_ms"]]
     tenth = memory[min(9, len(memory) - 1)] if memory else float("nan")
     print(json.dumps({
         "episodes": len(results),
@@ -107,8 +108,7 @@ def main() -> None:
         "episodes_with_a_repeated_view": int(sum(r["repeated_views"] > 0 for r in results)),
         "mean_views": float(np.mean([r["views"] for r in results])),
         "mean_episode_s": float(np.mean([r["episode_ms"] or 0 for r in results]) / 1e3),
-        "next_view_latency_ms_median": float(np.median(lat)) if lat else None,
-        "next_view_latency_ms_p95": float(np.percentile(lat, 95)) if lat else None,
+        **latency_summary(results),
         "rss_mb_after_episode_10": tenth, "rss_mb_at_end": memory[-1] if memory else None,
         "rss_growth_mb_10_to_end": (memory[-1] - tenth) if memory else None,
     }))

@@ -121,6 +121,7 @@ def run_demo(db_path: Path, config: Path, obj: str, seed: int, planner: str, pic
     verdict["views_set_aside"] = sum(bool(v.get("flags", {}).get("view_set_aside")) for v in answer.get("views", []))
     verdict["next_view_latency_ms"] = [v["next_view_latency_ms"] for v in answer.get("views", [])
                                        if "next_view_latency_ms" in v]
+    verdict["pose_wait_ms"] = [v["pose_wait_ms"] for v in answer.get("views", []) if "pose_wait_ms" in v]
     verdict["episode_ms"] = answer.get("timings_ms", {}).get("episode")
     # Where a view's time went inside the engine (recognize, update, planning, total), per step.
     verdict["step_timings_ms"] = answer.get("timings_ms", {}).get("steps", [])

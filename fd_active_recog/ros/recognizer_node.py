@@ -502,6 +502,7 @@ class RecognizerNode(Node):
         world = str(self._param("world_frame"))
         wants_depth = bool(self._param("use_depth")) and any(c.name == "depth" for c in engine.cues)
         stamp, img_msg, T, arrived = self._wait_for_view(time.monotonic_ns(), float(self._param("image_timeout")))
+        confirmed = time.monotonic_ns()
         views = []
         warned = False
         stop_reason = None  # the engine's, unless the arm ends the episode
@@ -536,6 +537,8 @@ class RecognizerNode(Node):
             self.next_view_pub.publish(pose_stamped(nxt, world, self.get_clock().now().to_msg()))
             requested_at = time.monotonic_ns()
             view["next_view_latency_ms"] = (requested_at - arrived) / 1e6  # image in -> request out
+            # Of that, the wait for the poses that showed the camera still at the image's stamp.
+            view["pose_wait_ms"] = (confirmed - arrived) / 1e6
             self._publish_step(step, image, img_msg, stamp)
             self.get_logger().info(f"step {step.index}: {len(step.classes)} classes left, next view requested")
             taken = [np.asarray(v["camera_pose"]["matrix"]) for v in views]
@@ -543,7 +546,8 @@ class RecognizerNode(Node):
                 try:
                     stamp, img_msg, T, arrived = self._wait_for_view(
                         requested_at, float(self._param("move_timeout")), T, nxt, taken)
-                                break
+                    confirmed = time.monotonic_ns()
+                    break
                 except ViewNotTakenError as exc:
                     # The same view never counts twice: that direction is out of the arm's reach.
                     with self._compute.held():

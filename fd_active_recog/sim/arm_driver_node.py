@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import time
+from typing import NoReturn
 
 import numpy as np
 from sensor_msgs.msg import JointState
@@ -22,7 +23,7 @@ from ..config import finite_vector, nonzero_vector, positive
 from ..geometry.frames import make_transform, own_from_centred, rot_z
 from ..geometry.viewsphere import view_sphere_for_count
 from ..ros.camera_source import CameraSourceNode
-from ..ros.node_main import Param, spin_node
+from ..ros.node_main import Param, node_process_main
 from ..ros.qos import COMMAND
 
 
@@ -144,6 +145,10 @@ class SimArmNode(CameraSourceNode):
                 next_image = max(next_image + image_period, t0)
                 frame = scene.render(T_world_cam)
                 stamp = self.publish_frame(frame.rgb, None if pose_rate > 0 else frame.T_world_cam, frame.depth)
+                if pose_rate > 0:
+                    # The render held up this loop's pose tick; a real arm's pose stream runs on
+                    # while its camera exposes. The arm has not moved since t0: that pose, now.
+                    self.publish_pose(T_world_cam)
                 js = JointState(name=names, position=[float(v) for v in scene.q])
                 js.header.stamp = stamp
                 self.joints_pub.publish(js)
@@ -155,6 +160,6 @@ class SimArmNode(CameraSourceNode):
             scene.close()
 
 
-def main(args: list[str] | None = None) -> int:
+def main(args: list[str] | None = None) -> NoReturn:
     """Console entry point (`fd-sim-arm`, `ros2 run fd_active_recog sim_arm`)."""
-    return spin_node(SimArmNode, args)
+    node_process_main(SimArmNode, args)

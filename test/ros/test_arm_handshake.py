@@ -31,6 +31,8 @@ def assert_each_view_taken_once(ros, obj: str) -> None:
     assert len(views) >= 2
     assert_distinct(views)
     assert "not taken" not in ros.logs(), ros.logs()
+    for v in doc["views"][:-1]:  # every view but the last was followed by a request
+        assert 0 <= v["pose_wait_ms"] <= v["next_view_latency_ms"], v
 
 
 @pytest.mark.parametrize("delay,pose_rate,stop_short", [(0.0, 30.0, False), (1.5, 30.0, False), (1.5, 0.0, True)],
