@@ -6,19 +6,22 @@ centroid of each occupied voxel (pcl::VoxelGrid), outliers are points whose mean
 their k nearest neighbours is above mean + std_mul * std (pcl::StatisticalOutlierRemoval), and a
 normal is the eigenvector of the smallest eigenvalue of the neighbourhood's covariance, turned
 to the viewpoint, with curvature lambda_0 / (lambda_0 + lambda_1 + lambda_2)
-(pcl::NormalEstimation). Neighbour searches use scipy's cKDTree, which the package already
-depends on (docs/depth.md says why not Open3D).
+(pcl::NormalEstimation). Radius searches run on a uniform grid in compiled loops
+(`neighbour_kernel`), scipy's cKDTree where a grid does not suit and for k-nearest searches
+(docs/depth.md says why not Open3D).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
 from ..errors import ImageError
 from ..geometry.camera import CameraIntrinsics
+from .neighbour_kernel import grid_suits, neighbourhood_covariances, radius_neighbours
 
 
 @dataclass(frozen=True)
@@ -63,9 +66,15 @@ class Neighbourhoods:
            by_distance: bool = True) -> Neighbourhoods:
         """Every point's neighbours within `radius` (inclusive), itself included; `by_distance`
         False leaves each list in the search's order (for sums, which do not care)."""
-        tree = tree if tree is not None else cKDTree(points)
-        pairs = tree.sparse_distance_matrix(tree, radius, output_type="ndarray")
-        i, j, d = pairs["i"], pairs["j"], pairs["v"]
+        if grid_suits(points, radius):
+            start, j, d2 = radius_neighbours(np.ascontiguousarray(points, np.float64), float(radius))
+            if not by_distance:  # already grouped by point
+                return cls(start, j, d2)
+            i, d = np.repeat(np.arange(len(points)), np.diff(start)), np.sqrt(d2)
+        else:
+            tree = tree if tree is not None else cKDTree(points)
+            pairs = tree.sparse_distance_matrix(tree, radius, output_type="ndarray")
+            i, j, d = pairs["i"], pairs["j"], pairs["v"]
         # By point, then by distance (self first, at 0): one float key, d / radius < 1 being
         # a fraction of one point step; a stable sort keeps exact ties in the search's order.
         key = i + d / (2.0 * radius) if by_distance and radius > 0 else i
@@ -93,15 +102,20 @@ def back_project(depth: np.ndarray, camera: CameraIntrinsics, mask: np.ndarray |
         raise ImageError(
             f"depth image is {depth.shape[1]}x{depth.shape[0]} but the camera is {camera.width}x{camera.height}"
         )
-    valid = np.isfinite(depth) & (depth > 0)
+    # Only the mask's bounding box and the stride's grid (anchored at pixel 0, 0) are looked at:
+    # the same pixels, in the same row-major order, as a scan of the whole image.
+    r0, c0, r1, c1 = 0, 0, camera.height, camera.width
     if mask is not None:
-        valid &= mask.astype(bool)
-    if stride > 1:
-        keep = np.zeros_like(valid)
-        keep[::stride, ::stride] = True
-        valid &= keep
+        c0, r0, w, h = cv2.boundingRect(np.asarray(mask, np.uint8))
+        r1, c1 = r0 + h, c0 + w
+    r0, c0 = r0 + (-r0) % stride, c0 + (-c0) % stride
+    d = depth[r0:r1:stride, c0:c1:stride]
+    valid = np.isfinite(d) & (d > 0)
+    if mask is not None:
+        valid &= mask[r0:r1:stride, c0:c1:stride].astype(bool)
     rows, cols = np.nonzero(valid)
-    z = depth[rows, cols].astype(float)
+    z = d[rows, cols].astype(float)
+    rows, cols = r0 + stride * rows, c0 + stride * cols
     if camera.has_distortion:
         xy = camera.normalize(np.stack([cols, rows], axis=1).astype(float))
     else:
@@ -141,14 +155,8 @@ def estimate_normals(
     given, must be those of `radius`."""
     viewpoint = np.zeros(3) if viewpoint is None else np.asarray(viewpoint, float)
     nb = neighbourhoods or Neighbourhoods.of(points, radius, tree, by_distance=False)
-    owner, n = nb.owner, nb.counts.astype(float)
-    q = points[nb.index]
-    mean = np.stack([np.bincount(owner, q[:, k], minlength=len(points)) for k in range(3)], axis=1) / n[:, None]
-    d = q - mean[owner]
-    cov = np.empty((len(points), 3, 3))
-    for a in range(3):
-        for b in range(a, 3):
-            cov[:, a, b] = cov[:, b, a] = np.bincount(owner, d[:, a] * d[:, b], minlength=len(points)) / n
+    n = nb.counts.astype(float)
+    cov = neighbourhood_covariances(np.ascontiguousarray(points, np.float64), nb.start, nb.index)
     evals, evecs = np.linalg.eigh(cov)
     normals = evecs[:, :, 0]
     total = evals.sum(axis=1)

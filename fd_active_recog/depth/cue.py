@@ -54,7 +54,9 @@ class DepthEvidence:
     cloud: OrientedCloud
     signatures: np.ndarray  # (S, bins)
     T_world_cam: np.ndarray
-    row_cost: np.ndarray  # (database rows,) distance to every row, in sigmas
+    log_size: float  # log of the cloud's metric size (cloud_size)
+    # Cost of every database row, made the first time a caller needs them all (DepthCue.row_costs).
+    all_row_costs: np.ndarray | None = None
 
     @property
     def points_world(self) -> np.ndarray:
@@ -87,6 +89,10 @@ class DepthCue(Cue):
         n_rows = len(db.view_object)
         self.sig = self.depth.signatures[self.descriptor].astype(np.float64)
         self.sig_row = self.depth.rows[self.descriptor]
+        # Each row's signatures as one slice of a row-sorted copy: costs of a few rows touch only theirs.
+        by_row = np.argsort(self.sig_row, kind="stable")
+        self._sig_by_row = self.sig[by_row]
+        self._sig_start = np.searchsorted(self.sig_row[by_row], np.arange(n_rows + 1))
         self.has_depth = np.zeros(n_rows, bool)
         self.has_depth[self.sig_row] = True
         # One vector per row for the energy between predictions: the mean of its signatures.
@@ -125,11 +131,28 @@ class DepthCue(Cue):
             raise FdError("no depth image")
         cloud = cloud_from_depth(np.asarray(view.depth), view.camera, view.mask, self.settings.cloud)
         sig = view_signatures(cloud, self.descriptor, self.settings.describe_params(cloud))
-        D = pairwise(self.kind, sig, self.sig).min(axis=0, keepdims=True)  # (1, signatures)
-        row_cost = grouped_min(D, self.sig_row, len(self.db.view_object))[0] / self.sigma
-        size = np.log(cloud_size(cloud))
-        row_cost = row_cost + np.maximum(np.abs(size - self.log_size) - SIZE_TOLERANCE, 0.0) / self.size_sigma
-        return DepthEvidence(cloud, sig, np.asarray(view.T_world_cam, float), row_cost)
+        return DepthEvidence(cloud, sig, np.asarray(view.T_world_cam, float), float(np.log(cloud_size(cloud))))
+
+    def row_costs(self, evidence: DepthEvidence, rows: np.ndarray | None = None) -> np.ndarray:
+        """The view's cost at database rows (all of them, or `rows`), in sigmas: the class distance
+        (5) over each row's signatures (inf for a row without depth), plus the size misfit."""
+        if rows is None:
+            if evidence.all_row_costs is None:
+                evidence.all_row_costs = self._row_costs(evidence, np.arange(len(self.db.view_object)))
+            return evidence.all_row_costs
+        return self._row_costs(evidence, np.asarray(rows, np.int64))
+
+    def _row_costs(self, evidence: DepthEvidence, rows: np.ndarray) -> np.ndarray:
+        lo, hi = self._sig_start[rows], self._sig_start[rows + 1]
+        counts = hi - lo
+        # The signatures of the asked rows, in order, and which of the asked rows each belongs to.
+        size_cost = np.maximum(np.abs(evidence.log_size - self.log_size[rows]) - SIZE_TOLERANCE, 0.0) / self.size_sigma
+        if not counts.any():
+            return np.full(len(rows), np.inf)
+        owner = np.repeat(np.arange(len(rows)), counts)
+        index = np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts) + np.repeat(lo, counts)
+        D = pairwise(self.kind, evidence.signatures, self._sig_by_row[index]).min(axis=0, keepdims=True)
+        return grouped_min(D, owner, len(rows))[0] / self.sigma + size_cost
 
     def propose(self, view: View, with_candidates: bool | None = None) -> Proposal:
         """Candidates ranked by the class distance (5) (none when `with_candidates` is False, or
@@ -147,14 +170,15 @@ class DepthCue(Cue):
     def candidates(self, evidence: DepthEvidence) -> list[DepthCandidate]:
         """Each object's best row, best objects first, with the pose that row implies."""
         db = self.db
-        best_per_object = grouped_min(evidence.row_cost[None], db.view_object, len(db.object_names))[0]
+        row_cost = self.row_costs(evidence)
+        best_per_object = grouped_min(row_cost[None], db.view_object, len(db.object_names))[0]
         order = [int(o) for o in np.argsort(best_per_object) if np.isfinite(best_per_object[o])]
         out = []
         for o in order[: self.max_candidates]:
             rows = np.nonzero(db.view_object == o)[0]
-            row = int(rows[np.argmin(evidence.row_cost[rows])])
+            row = int(rows[np.argmin(row_cost[rows])])
             out.append(DepthCandidate(o, db.object_names[o], self.pose_from_row(evidence, row), row,
-                                      float(evidence.row_cost[row])))
+                                      float(row_cost[row])))
         return out
 
     def pose_from_row(self, evidence: DepthEvidence, row: int) -> np.ndarray:
@@ -221,7 +245,9 @@ class DepthCue(Cue):
         nearest = np.argmax(d_obj @ db.directions.T, axis=1)
         obj = np.array([h.object_index for h in hypotheses])
         _, cand = db.rows_around(obj, nearest)
-        cost = np.where(cand >= 0, evidence.row_cost[np.maximum(cand, 0)], np.inf)
+        # Only the rows asked about: a handful per hypothesis, not the whole database.
+        asked, at = np.unique(np.maximum(cand, 0), return_inverse=True)
+        cost = np.where(cand >= 0, self.row_costs(evidence, asked)[at.reshape(cand.shape)], np.inf)
         return cost.min(axis=1)
 
     def pair_energy(self, hypotheses: Sequence[Hypothesis], directions_world: np.ndarray) -> np.ndarray:

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import trimesh
 from depth_helpers import CAMERA, depth_view, rotation
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from fd_active_recog.depth.cloud import (
@@ -109,3 +109,65 @@ def test_mask_selects_the_object_pixels():
     full, half = back_project(depth, CAMERA), back_project(depth, CAMERA, mask)
     assert 0 < len(half) < len(full)
     assert np.all(half[:, 0] < 0.001 + full[:, 0].max())
+
+
+@given(st.integers(1, 6), st.integers(0, 2**32 - 1), st.booleans())
+@settings(max_examples=40, deadline=None)
+def test_back_projection_of_a_mask_and_stride_keeps_exactly_the_pixels_it_selects(stride, seed, masked):
+    """The bounding-box crop is the whole-image scan: the same pixels, in row-major order."""
+    rng = np.random.default_rng(seed)
+    depth = rng.uniform(0.3, 1.0, (CAMERA.height, CAMERA.width)).astype(np.float32)
+    depth[rng.random(depth.shape) < 0.2] = np.nan
+    depth[rng.random(depth.shape) < 0.1] = 0.0
+    keep = np.isfinite(depth) & (depth > 0)
+    mask = None
+    if masked:
+        mask = np.zeros(depth.shape, bool)
+        r, c = rng.integers(0, CAMERA.height), rng.integers(0, CAMERA.width)
+        mask[r:r + rng.integers(0, 200), c:c + rng.integers(0, 300)] = True
+        keep &= mask
+    grid = np.zeros_like(keep)
+    grid[::stride, ::stride] = True
+    rows, cols = np.nonzero(keep & grid)
+    z = depth[rows, cols].astype(float)
+    expected = np.column_stack([(cols - CAMERA.cx) / CAMERA.fx * z, (rows - CAMERA.cy) / CAMERA.fy * z, z])
+    assert np.array_equal(back_project(depth, CAMERA, mask, stride), expected)
+
+
+@given(st.integers(1, 400), st.floats(0.01, 0.6), st.integers(0, 2**32 - 1), st.booleans())
+@settings(max_examples=60, deadline=None)
+def test_grid_neighbourhoods_are_the_kd_trees(n, radius, seed, coarse):
+    """The compiled grid search finds the same neighbours as cKDTree's, and its covariances are
+    the two-pass ones, duplicates and ties included."""
+    from scipy.spatial import cKDTree
+
+    from fd_active_recog.depth.neighbour_kernel import neighbourhood_covariances, radius_neighbours
+
+    rng = np.random.default_rng(seed)
+    points = rng.normal(size=(n, 3)) * rng.uniform(0.05, 1.0, 3)
+    if coarse:
+        points = np.round(points, 1)  # coincident points and exact ties at the radius
+    cells = np.prod(np.floor(np.ptp(points, axis=0) / radius) + 1)
+    assume(cells <= 2e6)  # the kernel itself has no limit; the test's memory has
+    start, index, sq = radius_neighbours(points, radius)
+    tree = cKDTree(points)
+    for i, expected in enumerate(tree.query_ball_point(points, radius * (1 + 1e-12))):
+        found = index[start[i]:start[i + 1]]
+        # At exactly the radius the two tests may round apart: only such points may differ.
+        differ = set(found.tolist()) ^ set(expected)
+        assert all(abs(np.linalg.norm(points[j] - points[i]) - radius) < 1e-9 for j in differ)
+        assert np.allclose(sq[start[i]:start[i + 1]], ((points[found] - points[i]) ** 2).sum(axis=1))
+    cov = neighbourhood_covariances(points, start, index)
+    for i in rng.choice(n, min(n, 20), replace=False):
+        q = points[index[start[i]:start[i + 1]]]
+        assert np.allclose(cov[i], np.cov(q.T, bias=True).reshape(3, 3), atol=1e-12)
+
+
+def test_the_grid_is_not_used_where_it_would_be_huge():
+    from fd_active_recog.depth.neighbour_kernel import grid_suits
+
+    points = np.array([[0.0, 0.0, 0.0], [10.0, 10.0, 10.0]])
+    assert not grid_suits(points, 0.001)  # 10^12 cells for two points: the KD-tree path
+    assert not grid_suits(points, 0.0) and not grid_suits(points, float("nan"))
+    nb = Neighbourhoods.of(points, 0.001)  # still answers, through cKDTree
+    assert nb.counts.tolist() == [1, 1]
