@@ -12,6 +12,7 @@ import numpy as np
 from scipy import sparse
 
 from .cloud import Neighbourhoods
+from .pair_kernel import pair_features_kernel
 
 PFH_BINS = 125
 FPFH_BINS = 33
@@ -21,32 +22,13 @@ _PFH_SPLIT = 5
 
 def pair_features(p1: np.ndarray, n1: np.ndarray, p2: np.ndarray, n2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(f1, f2, f3, f4) of point pairs (pcl::computePairFeatures), shape (P, 4), and which pairs
-    are defined (coincident points or a normal along the line give none)."""
-    dp = p2 - p1
-    f4 = np.linalg.norm(dp, axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        a1 = np.einsum("ij,ij->i", n1, dp) / f4
-        a2 = np.einsum("ij,ij->i", n2, dp) / f4
-    # The source of the frame is the point whose normal is closer to the line between them.
-    swap = np.arccos(np.clip(np.abs(a1), 0, 1)) > np.arccos(np.clip(np.abs(a2), 0, 1))
-    s = np.where(swap[:, None], n2, n1)
-    t = np.where(swap[:, None], n1, n2)
-    dp = np.where(swap[:, None], -dp, dp)
-    f3 = np.where(swap, -a2, a1)
-    v = np.cross(dp, s)
-    v_norm = np.linalg.norm(v, axis=1)
-    # A normal along the line leaves v at rounding level: PCL (float32) finds it exactly 0, where
-    # float64 keeps a denormal remainder that would define the pair in one order and not the other.
-    # Points closer than sqrt(float64 tiny) square to subnormals, and their norm loses its
-    # precision (cosines past 1); PCL's float32 finds them coincident long before.
-    ok = (f4 > np.sqrt(np.finfo(np.float64).tiny)) & (v_norm > 1e-12 * f4)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        v = v / v_norm[:, None]
-    w = np.cross(s, v)
-    f2 = np.einsum("ij,ij->i", v, t)
-    f1 = np.arctan2(np.einsum("ij,ij->i", w, t), np.einsum("ij,ij->i", s, t))
-    out = np.stack([f1, f2, f3, f4], axis=1)
-    out[~ok] = 0.0
+    are defined (coincident points or a normal along the line give none; their features are 0).
+    Inputs broadcast against each other (one source against many points, as VFH's centroid)."""
+    arrays = np.broadcast_arrays(*(np.asarray(a, np.float64) for a in (p1, n1, p2, n2)))
+    p1, n1, p2, n2 = (np.ascontiguousarray(a.reshape(-1, 3)) for a in arrays)
+    out = np.empty((len(p1), 4))
+    ok = np.empty(len(p1), np.bool_)
+    pair_features_kernel(p1, n1, p2, n2, out, ok)
     return out, ok
 
 

@@ -18,7 +18,6 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import sparse
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 from .cloud import Neighbourhoods, estimate_normals
 from .pfh import angle_bin, pair_features
@@ -94,11 +93,10 @@ def smooth_regions(points: np.ndarray, curvature: np.ndarray, params: CvfhParams
     smooth = points[curvature <= params.curvature]
     if len(smooth) < params.min_points:
         return smooth, []
-    tree = cKDTree(smooth)
-    nb = Neighbourhoods.of(smooth, params.cluster_tolerance, tree, by_distance=False)
+    nb = Neighbourhoods.of(smooth, params.cluster_tolerance, by_distance=False)
     # PCL's defaults search both at three leaves: one neighbourhood serves both then.
     same = params.radius_normals == params.cluster_tolerance
-    normals, _ = estimate_normals(smooth, params.radius_normals, viewpoint, tree, nb if same else None)
+    normals, _ = estimate_normals(smooth, params.radius_normals, viewpoint, neighbourhoods=nb if same else None)
     a, b = nb.owner, nb.index
     with np.errstate(invalid="ignore"):
         close = np.arccos(np.einsum("ij,ij->i", normals[a], normals[b])) < params.eps_angle

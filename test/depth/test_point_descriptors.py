@@ -103,3 +103,31 @@ def test_view_signatures_have_the_descriptor_size(box_cloud, name):
     if Descriptor(name).is_local:
         assert len(rows) == len(box_cloud) and sig.shape[0] == 1
     assert np.isfinite(sig).all()
+
+
+@given(st.integers(0, 2**32 - 1))
+@settings(max_examples=30, deadline=None)
+def test_pair_features_match_their_definition(seed):
+    """The compiled pair features are pcl::computePairFeatures written out: the frame (u, v, w)
+    at the source whose normal is closer to the line, f1 = atan2(w.t, u.t), f2 = v.t, f3 = u.d/|d|
+    with d towards the target, f4 = |d|."""
+    rng = np.random.default_rng(seed)
+    p1, p2 = rng.normal(size=(200, 3)), rng.normal(size=(200, 3))
+    n1, n2 = rng.normal(size=(200, 3)), rng.normal(size=(200, 3))
+    n1 /= np.linalg.norm(n1, axis=1)[:, None]
+    n2 /= np.linalg.norm(n2, axis=1)[:, None]
+    p2[:5] = p1[:5]  # coincident: undefined
+    f, ok = pair_features(p1, n1, p2, n2)
+    assert not ok[:5].any() and np.all(f[:5] == 0) and ok[5:].all()
+    for k in range(5, 200):
+        d = p2[k] - p1[k]
+        a1, a2 = n1[k] @ d / np.linalg.norm(d), n2[k] @ d / np.linalg.norm(d)
+        if np.arccos(min(abs(a1), 1.0)) > np.arccos(min(abs(a2), 1.0)):
+            u, t, d, f3 = n2[k], n1[k], -d, -a2
+        else:
+            u, t, f3 = n1[k], n2[k], a1
+        v = np.cross(d, u)
+        v /= np.linalg.norm(v)
+        w = np.cross(u, v)
+        expected = [np.arctan2(w @ t, u @ t), v @ t, f3, np.linalg.norm(d)]
+        assert f[k] == pytest.approx(expected, abs=1e-12)
