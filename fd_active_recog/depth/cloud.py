@@ -106,13 +106,17 @@ def back_project(depth: np.ndarray, camera: CameraIntrinsics, mask: np.ndarray |
     # the same pixels, in the same row-major order, as a scan of the whole image.
     r0, c0, r1, c1 = 0, 0, camera.height, camera.width
     if mask is not None:
-        c0, r0, w, h = cv2.boundingRect(np.asarray(mask, np.uint8))
+        mask = np.asarray(mask).astype(bool)
+        if mask.shape != depth.shape:
+            raise ImageError(f"the object mask is {mask.shape[1]}x{mask.shape[0]} but the depth image is "
+                             f"{depth.shape[1]}x{depth.shape[0]}")
+        c0, r0, w, h = cv2.boundingRect(mask.view(np.uint8))
         r1, c1 = r0 + h, c0 + w
     r0, c0 = r0 + (-r0) % stride, c0 + (-c0) % stride
     d = depth[r0:r1:stride, c0:c1:stride]
     valid = np.isfinite(d) & (d > 0)
     if mask is not None:
-        valid &= mask[r0:r1:stride, c0:c1:stride].astype(bool)
+        valid &= mask[r0:r1:stride, c0:c1:stride]
     rows, cols = np.nonzero(valid)
     z = d[rows, cols].astype(float)
     rows, cols = r0 + stride * rows, c0 + stride * cols

@@ -87,18 +87,18 @@ class DepthCue(Cue):
         self.max_candidates = max_candidates
         self.energy_unit = energy_unit
         n_rows = len(db.view_object)
-        self.sig = self.depth.signatures[self.descriptor].astype(np.float64)
+        sig = self.depth.signatures[self.descriptor].astype(np.float64)
         self.sig_row = self.depth.rows[self.descriptor]
         # Each row's signatures as one slice of a row-sorted copy: costs of a few rows touch only theirs.
         by_row = np.argsort(self.sig_row, kind="stable")
-        self._sig_by_row = self.sig[by_row]
+        self._sig_by_row = sig[by_row]
         self._sig_start = np.searchsorted(self.sig_row[by_row], np.arange(n_rows + 1))
         self.has_depth = np.zeros(n_rows, bool)
         self.has_depth[self.sig_row] = True
         # One vector per row for the energy between predictions: the mean of its signatures.
         counts = np.bincount(self.sig_row, minlength=n_rows)
-        pooled = np.zeros((n_rows, self.sig.shape[1]))
-        np.add.at(pooled, self.sig_row, self.sig)
+        pooled = np.zeros((n_rows, sig.shape[1]))
+        np.add.at(pooled, self.sig_row, sig)
         self.pooled = pooled / np.maximum(counts, 1)[:, None]
         self.sigma = self._sigma(lambda a, b: np.abs(a - b).sum(axis=-1) * np.sqrt(2.0), self.pooled)
         self.log_size = np.log(np.where(self.has_depth, self.depth.size, 1.0)).astype(np.float64)
@@ -126,7 +126,8 @@ class DepthCue(Cue):
 
     # -- the cue interface ------------------------------------------------------------------
     def observe(self, view: View) -> DepthEvidence:
-        """The view's cloud and its distance to every database row; an FdError when the depth is unusable."""
+        """The view's cloud and its signatures (row costs follow on demand, `row_costs`); an FdError
+        when the depth is unusable."""
         if view.depth is None:
             raise FdError("no depth image")
         cloud = cloud_from_depth(np.asarray(view.depth), view.camera, view.mask, self.settings.cloud)
@@ -140,6 +141,8 @@ class DepthCue(Cue):
             if evidence.all_row_costs is None:
                 evidence.all_row_costs = self._row_costs(evidence, np.arange(len(self.db.view_object)))
             return evidence.all_row_costs
+        if evidence.all_row_costs is not None:
+            return evidence.all_row_costs[rows]
         return self._row_costs(evidence, np.asarray(rows, np.int64))
 
     def _row_costs(self, evidence: DepthEvidence, rows: np.ndarray) -> np.ndarray:

@@ -67,11 +67,10 @@ def describe(cloud: OrientedCloud, descriptor: Descriptor | str, params: Describ
         return vfh_histogram(P, N, viewpoint=vp)[None]
     if descriptor is Descriptor.CVFH:
         return cvfh_histograms(P, N, cloud.curvature, params.cvfh)
-    tree = tree if tree is not None else cKDTree(P)
     if descriptor is Descriptor.SHOT:
         from .shot import shot_histograms
 
-        return shot_histograms(P, N, params.feature_radius, tree)
+        return shot_histograms(P, N, params.feature_radius, tree if tree is not None else cKDTree(P))
     nb = Neighbourhoods.of(P, params.feature_radius, tree)
     return (pfh_histograms if descriptor is Descriptor.PFH else fpfh_histograms)(P, N, nb)
 

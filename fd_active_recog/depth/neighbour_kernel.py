@@ -17,8 +17,11 @@ import numpy as np
 @numba.njit(cache=True, nogil=True)
 def radius_neighbours(points: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(start, index, sq_distance): every point's neighbours within `radius` (inclusive: squared
-    distance <= radius^2), itself included, as CSR in index order."""
+    distance <= radius^2), itself included, as CSR grouped by point (each group in grid order).
+    Finite points and a positive radius only (ValueError otherwise): cells are indexed unchecked."""
     n = points.shape[0]
+    if not (radius > 0 and np.isfinite(radius)) or not np.isfinite(points).all():
+        raise ValueError("radius_neighbours needs finite points and a positive, finite radius")
     start = np.zeros(n + 1, np.int64)
     if n == 0:
         return start, np.zeros(0, np.int64), np.zeros(0)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import sys
@@ -73,6 +74,8 @@ def checked_parameter(spec: dict[str, Param], name: str, value: Any) -> Any:
 
 class ComputeGate:
     """Holds `spin_node`'s executor while a thread computes, so that the computation has the interpreter to itself.
+
+    A spin already waiting when the hold begins may still take one message; none starts after.
 
     rclpy's executor runs Python for every message it takes (a wait set, a dispatch, the callback:
     about a millisecond each with 30 Hz image, depth and pose streams). Each time the engine's
@@ -173,8 +176,15 @@ def node_process_main(factory, args: list[str] | None = None) -> NoReturn:
     1 s in which a node stopped mid-episode must exit.
     """
     rc = spin_node(factory, args)
-    sys.stdout.flush()
-    sys.stderr.flush()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed or broken pipe: nothing more can be said there
+            pass
+    try:  # the C library's buffers too (rcutils logging to a piped stdout)
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError):
+        pass
     os._exit(rc)
 
 

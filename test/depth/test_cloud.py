@@ -171,3 +171,20 @@ def test_the_grid_is_not_used_where_it_would_be_huge():
     assert not grid_suits(points, 0.0) and not grid_suits(points, float("nan"))
     nb = Neighbourhoods.of(points, 0.001)  # still answers, through cKDTree
     assert nb.counts.tolist() == [1, 1]
+
+
+def test_a_mask_of_another_size_is_a_clear_error_and_any_nonzero_mask_value_selects():
+    depth = np.full((CAMERA.height, CAMERA.width), 0.5, np.float32)
+    with pytest.raises(ImageError, match="mask"):
+        back_project(depth, CAMERA, np.ones((10, 10), bool))
+    mask = np.zeros(depth.shape, np.int32)
+    mask[100:110, 200:210] = 256  # not 0/1: still "inside", as a boolean mask reads it
+    assert len(back_project(depth, CAMERA, mask)) == 100
+
+
+def test_the_grid_kernel_refuses_what_it_cannot_index():
+    from fd_active_recog.depth.neighbour_kernel import radius_neighbours
+
+    for points, radius in ((np.zeros((3, 3)), 0.0), (np.array([[0.0, np.nan, 0.0]]), 0.1)):
+        with pytest.raises(ValueError, match="finite"):
+            radius_neighbours(points, radius)

@@ -82,3 +82,15 @@ def test_the_executor_takes_no_message_while_the_gate_is_held(ros):
         spinner.join(5)
         executor.shutdown(timeout_sec=1)
         listener.destroy_node()
+
+
+def test_the_recognizer_hands_its_gate_to_spin_node(ros):
+    from fd_active_recog.ros.recognizer_node import RecognizerNode
+
+    node = RecognizerNode(context=ros.context)  # no database: it starts, not ready for an episode
+    try:
+        assert node.spin_gate is node._compute.open and node.spin_gate.is_set()
+        with node._compute.held():
+            assert not node.spin_gate.is_set()
+    finally:
+        node.destroy_node()
