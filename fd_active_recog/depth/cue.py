@@ -148,10 +148,10 @@ class DepthCue(Cue):
     def _row_costs(self, evidence: DepthEvidence, rows: np.ndarray) -> np.ndarray:
         lo, hi = self._sig_start[rows], self._sig_start[rows + 1]
         counts = hi - lo
-        # The signatures of the asked rows, in order, and which of the asked rows each belongs to.
-        size_cost = np.maximum(np.abs(evidence.log_size - self.log_size[rows]) - SIZE_TOLERANCE, 0.0) / self.size_sigma
         if not counts.any():
             return np.full(len(rows), np.inf)
+        size_cost = np.maximum(np.abs(evidence.log_size - self.log_size[rows]) - SIZE_TOLERANCE, 0.0) / self.size_sigma
+        # The signatures of the asked rows, in order, and which of the asked rows each belongs to.
         owner = np.repeat(np.arange(len(rows)), counts)
         index = np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts) + np.repeat(lo, counts)
         D = pairwise(self.kind, evidence.signatures, self._sig_by_row[index]).min(axis=0, keepdims=True)

@@ -57,7 +57,7 @@ def vfh_histogram(
     n = len(points)
     c = points.mean(axis=0) if centroid is None else np.asarray(centroid, float)
     cn = normals.mean(axis=0) if centroid_normal is None else np.asarray(centroid_normal, float)
-    f, ok = pair_features(np.broadcast_to(c, (n, 3)), np.broadcast_to(cn, (n, 3)), points, normals)
+    f, ok = pair_features(c[None], cn[None], points, normals)  # the centroid against every point
     f = f[ok]
     hist = np.zeros(VFH_BINS)
     incr = 100.0 / (n - 1) if normalize_bins else 1.0

@@ -5,6 +5,7 @@ from __future__ import annotations
 import ctypes
 import os
 import signal
+import subprocess
 import sys
 import threading
 import time
@@ -190,8 +191,6 @@ def node_process_main(factory, args: list[str] | None = None) -> NoReturn:
 
 def child_ros_env(domain: int) -> dict:
     """Environment for a node process on loopback DDS in its own domain, with fast discovery."""
-    import os
-
     from ..paths import installed_config
 
     profile = installed_config("fastdds_fast_discovery.xml")
@@ -208,9 +207,6 @@ def child_ros_env(domain: int) -> dict:
 def stop_node_processes(procs, timeout: float = 10.0) -> None:
     """Stop node processes started in sessions of their own (`start_new_session`): SIGINT to each
     group still running, then SIGKILL to those not gone within `timeout` seconds in all."""
-    import os
-    import subprocess
-
     for p in procs:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGINT)
