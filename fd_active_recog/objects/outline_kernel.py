@@ -6,6 +6,9 @@ about 7,000 live edges, and numpy's cost there was its temporaries and fixed per
 the arithmetic. The comparisons are written without branches: on a rough scan a face's
 orientation is close to a coin toss, and mispredicted branches cost more than the products.
 
+`face_planes` recomputes the face planes of a mesh whose vertices moved (a posed body, method C's
+fits), the one per-pose step `SilhouetteMesh.moved` needs.
+
 Compiled on first use and cached on disk by numba (`cache=True`), so a process pays the compile
 (about a second) once per machine, not once per run.
 """
@@ -101,3 +104,19 @@ def render_outline(normals: np.ndarray, offsets: np.ndarray, pair_faces: np.ndar
             winding += crossings[r, c]
             crop[r, c] = abs(winding) > 0.5
     return r0, col0, crop
+
+
+@numba.njit(cache=True, nogil=True)
+def face_planes(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each face's normal n = (B - A) x (C - A) (not normalised) and offset n . A, for a moved mesh."""
+    n = faces.shape[0]
+    normals = np.empty((n, 3))
+    offsets = np.empty(n)
+    for f in range(n):
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        ux, uy, uz = vertices[b, 0] - vertices[a, 0], vertices[b, 1] - vertices[a, 1], vertices[b, 2] - vertices[a, 2]
+        vx, vy, vz = vertices[c, 0] - vertices[a, 0], vertices[c, 1] - vertices[a, 1], vertices[c, 2] - vertices[a, 2]
+        nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+        normals[f, 0], normals[f, 1], normals[f, 2] = nx, ny, nz
+        offsets[f] = nx * vertices[a, 0] + ny * vertices[a, 1] + nz * vertices[a, 2]
+    return normals, offsets

@@ -19,11 +19,15 @@ The live edges of a rough scan are mostly folds inside the outline, a third of a
 benchmark's noisy meshes, so even a compiled render costs in proportion to the face count. Pose
 searches therefore run on `search_mesh`, a decimated copy whose silhouettes were checked against
 the full mesh's, and the overlaps that decide anything are rendered from the full mesh.
+
+A deforming mesh of fixed topology (method C's posed bodies) is prepared once and `moved`: its
+edge tables stay, only the face planes are recomputed (0.1 ms for a 27k-face body, against 20 ms
+for `of`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 
 import numpy as np
@@ -31,7 +35,7 @@ import numpy as np
 from ..geometry.camera import CameraIntrinsics
 from ..geometry.frames import look_at_rotation, make_transform
 from ..geometry.viewsphere import make_view_sphere
-from .outline_kernel import render_outline
+from .outline_kernel import face_planes, render_outline
 from .render import NEAR_PLANE, MeshEdges, Silhouette, rasterize_silhouette_cropped
 
 # A face whose plane passes within this fraction of the scene's size of the camera centre is
@@ -68,16 +72,22 @@ class SilhouetteMesh:
     other_edge: np.ndarray  # (I,) incidences on those edges: which edge (index into other_ends) ...
     other_face: np.ndarray  # (I,) ... which face ...
     other_sense: np.ndarray  # (I,) ... and its sense
+    source: np.ndarray | None = None  # (V,) the input vertex each welded vertex was taken from
 
     @classmethod
-    def of(cls, vertices: np.ndarray, faces: np.ndarray, closed: bool | None = None) -> SilhouetteMesh:
-        """Weld exact duplicate vertices, drop degenerate faces, and index the edges.
+    def of(cls, vertices: np.ndarray, faces: np.ndarray, closed: bool | None = None,
+           weld: bool = True) -> SilhouetteMesh:
+        """Weld exact duplicate vertices (unless `weld` is false), drop degenerate faces, and index the edges.
 
         `closed` None decides from the welded mesh: every edge shared by two faces running it in
-        opposite directions, and a positive volume.
+        opposite directions, and a positive volume. An articulated mesh that will be `moved` is
+        not welded: two parts that touch in one pose come apart in another.
         """
         vertices = np.asarray(vertices, dtype=np.float64)
-        unique, inverse = np.unique(vertices, axis=0, return_inverse=True)
+        if weld:
+            unique, source, inverse = np.unique(vertices, axis=0, return_index=True, return_inverse=True)
+        else:
+            unique, source, inverse = vertices, np.arange(len(vertices)), np.arange(len(vertices))
         welded = inverse.reshape(-1)[np.asarray(faces, dtype=np.int64)]
         a, b, c = welded.T
         welded = welded[(a != b) & (b != c) & (c != a)]
@@ -107,8 +117,21 @@ class SilhouetteMesh:
             edges.vertices[pair_idx].astype(index), face_of[slots].astype(index),
             edges.sense.ravel()[slots].astype(np.int8), edges.vertices[other_idx].astype(index),
             renumber[side_edge[on_other]], face_of[on_other].astype(index),
-            edges.sense.ravel()[on_other].astype(np.int8),
+            edges.sense.ravel()[on_other].astype(np.int8), source,
         )
+
+    def moved(self, vertices: np.ndarray) -> SilhouetteMesh:
+        """The same surface with its input vertices (in the order given to `of`) moved: a posed body.
+
+        The welding and the edge tables are kept, so vertices that were apart at `of` stay two
+        vertices; the face planes and the bounding sphere are recomputed.
+        """
+        if self.source is None:
+            raise ValueError("this SilhouetteMesh was not built by SilhouetteMesh.of: it cannot be moved")
+        V = np.ascontiguousarray(np.asarray(vertices, dtype=np.float64)[self.source])
+        normals, offsets = face_planes(V, np.ascontiguousarray(self.faces, dtype=np.int64))
+        return replace(self, vertices=V, normals=normals, offsets=offsets,
+                       radius=float(np.sqrt(np.einsum("ij,ij->i", V, V).max(initial=0.0))))
 
     @cached_property
     def search_mesh(self) -> SilhouetteMesh:

@@ -114,3 +114,42 @@ def test_small_meshes_and_meshes_the_decimator_cannot_halve_search_on_themselves
     faces = (tetra + 4 * np.arange(len(grid))[:, None, None]).reshape(-1, 3)
     many = SilhouetteMesh.of(vertices - vertices.mean(0), faces)
     assert len(many.faces) > SEARCH_COPY_MIN_FACES and many.search_mesh is many
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 10_000))
+def test_face_planes_are_the_cross_products(seed):
+    from fd_active_recog.objects.outline_kernel import face_planes
+
+    rng = np.random.default_rng(seed)
+    vertices = rng.normal(size=(30, 3))
+    faces = rng.integers(0, 30, (50, 3))
+    A, B, C = (vertices[faces[:, k]] for k in range(3))
+    n = np.cross(B - A, C - A)
+    normals, offsets = face_planes(vertices, faces)
+    np.testing.assert_allclose(normals, n, atol=1e-12)
+    np.testing.assert_allclose(offsets, np.einsum("ij,ij->i", n, A), atol=1e-12)
+
+
+def test_a_moved_mesh_renders_as_a_fresh_one():
+    # A deforming mesh of one topology: a torus bent about an axis, then straightened.
+    torus = trimesh.creation.torus(0.05, 0.02, major_sections=24, minor_sections=12)
+    first = np.asarray(torus.vertices)
+    later = first * [1.3, 0.8, 1.1] + 0.01 * np.sin(20 * first[:, [1, 2, 0]])
+    moved = SilhouetteMesh.of(first, torus.faces, closed=True, weld=False).moved(later)
+    fresh = SilhouetteMesh.of(later, torus.faces, closed=True, weld=False)
+    np.testing.assert_allclose(moved.normals, fresh.normals, atol=1e-15)
+    np.testing.assert_allclose(moved.offsets, fresh.offsets, atol=1e-15)
+    assert moved.radius == pytest.approx(fresh.radius)
+    T = make_transform(random_rotation(np.random.default_rng(1)), [0.0, 0.0, 0.4])
+    assert np.array_equal(moved.render(T, CAMERA).full(), rasterize_silhouette(later @ T[:3, :3].T + T[:3, 3],
+                                                                                torus.faces, CAMERA, True))
+    welded = SilhouetteMesh.of(first, torus.faces)
+    # A welded mesh is moved through the input vertex each welded one came from.
+    assert np.array_equal(welded.moved(first).vertices, welded.vertices)
+    assert np.array_equal(welded.moved(later).vertices, later[welded.source])
+    fields = ("vertices", "faces", "closed", "normals", "offsets", "radius", "pair_ends", "pair_faces",
+              "pair_sense", "other_ends", "other_edge", "other_face", "other_sense")
+    bare = SilhouetteMesh(*(getattr(welded, f) for f in fields))
+    with pytest.raises(ValueError, match="cannot be moved"):
+        bare.moved(first)
