@@ -147,14 +147,10 @@ def skin_vertices(
     vertices: np.ndarray, bone_index: np.ndarray, bone_weight: np.ndarray, skin: np.ndarray
 ) -> np.ndarray:
     """Linear-blend skinning of (V, 3) vertices by per-vertex bones (V, K), weights (V, K), skin matrices (B, 4, 4)."""
-    rows = skin[:, :3, :].reshape(len(skin), 12)[bone_index]  # (V, K, 12)
-    blended = np.einsum("vk,vkj->vj", bone_weight, rows).reshape(-1, 3, 4)
-    return (
-        blended[:, :, 0] * vertices[:, :1]
-        + blended[:, :, 1] * vertices[:, 1:2]
-        + blended[:, :, 2] * vertices[:, 2:3]
-        + blended[:, :, 3]
-    )
+    from .skin_kernel import skin as compiled
+
+    return compiled(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(bone_index, dtype=np.int64),
+                    np.ascontiguousarray(bone_weight, dtype=np.float64), np.ascontiguousarray(skin, dtype=np.float64))
 
 
 def frame_rotation(u0: np.ndarray, n0: np.ndarray, u1: np.ndarray, n1: np.ndarray) -> np.ndarray:
