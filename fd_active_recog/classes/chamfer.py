@@ -43,6 +43,7 @@ import numpy as np
 from scipy import ndimage
 
 from ..errors import ConfigError, ImageError
+from .chamfer_kernel import nearest_edges
 
 # Box half-width (contour steps) of the tangent estimate.
 DEFAULT_STEP = 3
@@ -257,3 +258,29 @@ def mask_chamfer(a: np.ndarray, b: np.ndarray, lam: float = 0.5, tau: float = 20
     ab = oriented_chamfer(pa, fa, OrientedDistanceTransform.of(mb, channels), lam=lam, tau=tau, spread=spread)
     ba = oriented_chamfer(pb, fb, OrientedDistanceTransform.of(ma, channels), lam=lam, tau=tau, spread=spread)
     return 0.5 * (float(ab) + float(ba))
+
+
+def oriented_chamfer_to_edges(points: np.ndarray, angles: np.ndarray, edge_points: np.ndarray,
+                              edge_angles: np.ndarray, lam: float = 0.5, tau: float = 20.0, spread: int | None = 1,
+                              channels: int = 8) -> float:
+    """`oriented_chamfer` of points in the oriented distance transform of another silhouette's edges, from the
+    edge points themselves (Shotton eq. 2).
+
+    The same cost as building `OrientedDistanceTransform` of the edges' mask and looking the points up in it,
+    for points inside that image, except where two edge points tie for nearest with different orientations
+    (the transform keeps one of them; here the first in the edges' order): for a few hundred edge points an
+    exhaustive search costs less than the nine distance transforms.
+    """
+    P = np.rint(np.asarray(points, dtype=np.float64).reshape(-1, 2))
+    E = np.rint(np.asarray(edge_points, dtype=np.float64).reshape(-1, 2))
+    if len(P) == 0 or len(E) == 0:
+        raise ConfigError("both point sets need at least one point")
+    phi = np.mod(np.asarray(angles, dtype=np.float64).reshape(-1), np.pi)
+    psi = np.mod(np.asarray(edge_angles, dtype=np.float64).reshape(-1), np.pi)
+    nearest, d2 = nearest_edges(P, orientation_channels(phi, channels), E, orientation_channels(psi, channels),
+                                int(channels), -1 if spread is None else int(spread))
+    d = np.sqrt(d2)
+    cost = (1.0 - lam) * np.minimum(d, tau) / tau
+    if lam > 0:
+        cost = cost + lam * (2.0 / np.pi) * _orientation_difference(phi, psi[nearest])
+    return float(cost.mean())

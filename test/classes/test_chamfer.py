@@ -8,11 +8,13 @@ import pytest
 
 from fd_active_recog.classes.chamfer import (
     OrientedDistanceTransform,
+    _orientation_difference,
     chamfer_likelihood,
     edge_orientations,
     mask_chamfer,
     orientation_channels,
     oriented_chamfer,
+    oriented_chamfer_to_edges,
     stack_templates,
 )
 from fd_active_recog.errors import ConfigError, ImageError
@@ -173,3 +175,42 @@ def test_bad_parameters_raise_config_error():
             oriented_chamfer(p, f, odt, **kw)
     with pytest.raises(ConfigError):
         oriented_chamfer(p, f, odt, offsets=[0, 0, len(p)])
+
+
+def blobs(seed: int, size: int = 64) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    m = np.zeros((size, size), np.uint8)
+    for _ in range(3):
+        c = tuple(int(v) for v in rng.integers(18, size - 18, 2))
+        axes = tuple(int(v) for v in rng.integers(5, 14, 2))
+        cv2.ellipse(m, c, axes, float(rng.uniform(0, 180)), 0, 360, 1, -1)
+    return m
+
+
+def reference_to_edges(points, angles, edges, edge_angles, lam=0.5, tau=20.0, spread=1, channels=8):
+    """Shotton's cost from the pairwise distances, the first of tied nearest edge points taken."""
+    d2 = ((np.rint(points)[:, None] - np.rint(edges)[None]) ** 2).sum(-1)
+    step = orientation_channels(edge_angles, channels)[None] - orientation_channels(angles, channels)[:, None]
+    step %= channels
+    near = np.minimum(step, channels - step) <= spread
+    d = np.sqrt(np.where(near, d2, np.inf).min(1))
+    nearest = np.argmin(d2, 1)
+    return float(((1 - lam) * np.minimum(d, tau) / tau
+                  + lam * (2 / np.pi) * _orientation_difference(angles, edge_angles[nearest])).mean())
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_chamfer_to_edges_is_the_transform_lookup(seed):
+    a, b = blobs(seed), blobs(seed + 100)
+    pa, fa = edge_orientations(a)
+    pb, fb = edge_orientations(b)
+    odt = OrientedDistanceTransform.of(b)
+    # The location term is the distance transforms' exactly; with orientations, ties aside.
+    for spread in (None, 0, 1, 2):
+        assert oriented_chamfer_to_edges(pa, fa, pb, fb, lam=0.0, spread=spread) == pytest.approx(
+            oriented_chamfer(pa, fa, odt, lam=0.0, spread=spread), abs=1e-6)
+    assert oriented_chamfer_to_edges(pa, fa, pb, fb) == pytest.approx(reference_to_edges(pa, fa, pb, fb), abs=1e-12)
+    assert oriented_chamfer_to_edges(pa, fa, pb, fb) == pytest.approx(oriented_chamfer(pa, fa, odt), abs=0.01)
+    assert oriented_chamfer_to_edges(pa, fa, pa, fa) == 0.0
+    with pytest.raises(ConfigError):
+        oriented_chamfer_to_edges(pa[:0], fa[:0], pb, fb)
