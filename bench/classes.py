@@ -2,8 +2,9 @@
 
 Trains (or reuses from the cache) a class model of config/human_classes.yaml, then classifies
 queries of a random class in a random walk or jumping-jack phase (not the training phases) from
-a random camera, with: the 3D-prior method (forests + chamfer verification); the shape forest
-F_S alone (a single random forest on shape labels) and a Gini-criterion forest on the same data;
+a random camera, with: the 3D-prior method (forests + chamfer verification at each class's
+fitted pose and camera), the same against the stored templates of the training grid; the shape
+forest F_S alone (a single random forest on shape labels) and a Gini-criterion forest on the same data;
 oriented chamfer matching against the gallery's canonical silhouettes; histograms of shape
 context (codebook of 100, chi-squared) and of inner-distance shape context, against the same
 gallery. Prints top-1 per method and time per query.
@@ -22,9 +23,10 @@ from common import ROOT
 
 from fd_active_recog.classes.chamfer import mask_chamfer
 from fd_active_recog.classes.features import align_silhouette, features, integral_images
+from fd_active_recog.classes.fitting import FitParams
 from fd_active_recog.classes.forest import ForestParams, RandomForest
 from fd_active_recog.classes.priors import human_family
-from fd_active_recog.classes.recognizer import ClassRecognizer
+from fd_active_recog.classes.recognizer import ClassRecognizer, ClassRecognizerParams
 from fd_active_recog.classes.shape_context import (
     Codebook,
     chi2_distance,
@@ -161,8 +163,12 @@ def main() -> None:
             ms.append((time.perf_counter() - t0) * 1e3)
         results[name] = (np.array(preds), ms)
 
-    run("3D prior: forests + chamfer verification (method C)", lambda m: [c.name for c in model.classes].index(
+    names = [c.name for c in model.classes]
+    run("3D prior: forests + chamfer verification at fitted poses (method C)", lambda m: names.index(
         rec.recognize_mask(m).classes[0]["class"]))
+    grid = ClassRecognizer(model, ClassRecognizerParams(fit=FitParams(enabled=False)))
+    run("method C verified at the training grid's templates (no fit)", lambda m: names.index(
+        grid.recognize_mask(m).classes[0]["class"]))
     run("shape forest F_S alone (similarity-aware)", lambda m: int(np.argmax(
         rec.probabilities(align_silhouette(m, model.size))[0])))
     # A Gini forest on the same synthetic set, as the single-forest baseline.

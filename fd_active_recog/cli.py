@@ -411,7 +411,8 @@ def cmd_classes(args: argparse.Namespace) -> int:
             out["flags"] = contour.flags()
             if prior is not None and result.best is not None:
                 Path(args.mesh_out).mkdir(parents=True, exist_ok=True)
-                motion, phase = model.poses[result.best[1]]
+                motion, phase = ((result.fit.motion, result.fit.phase) if result.fit is not None
+                                 else model.poses[result.best[1]])
                 mesh = prior.mesh(result.shape, prior.pose(motion, phase))
                 target = Path(args.mesh_out) / f"{Path(path).stem}.ply"
                 mesh.export(target)

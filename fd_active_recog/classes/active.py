@@ -1,13 +1,13 @@
 """Active class recognition: when one view leaves the class open, a second view planned with the
 energy idea of method A, over class hypotheses instead of object hypotheses.
 
-After the first view, each of the leading classes is hypothesised with its best (pose, camera)
-combination. A candidate second view is the first camera turned about the vertical axis by an
-azimuth offset the arm can make; each hypothesis predicts its silhouette there (the prior's mesh
-at that pose, rendered from the turned camera and aligned), and the offset whose predictions
-are the most different (the posterior-weighted symmetric oriented chamfer cost between every
-pair of hypotheses) is taken. The two views' posteriors multiply (the views are independent
-given the class).
+After the first view, each of the leading classes is hypothesised at the first view's fitted pose
+and camera (or its best template combination without the fit). A candidate second view is the
+first camera turned about the vertical axis by an azimuth offset the arm can make; each
+hypothesis predicts its silhouette there (the prior's mesh at that pose, rendered from the
+turned camera and aligned), and the offset whose predictions are the most different (the
+posterior-weighted symmetric oriented chamfer cost between every pair of hypotheses) is taken.
+The two views' posteriors multiply (the views are independent given the class).
 """
 
 from __future__ import annotations
@@ -37,9 +37,12 @@ def plan_second_view(model: ClassModel, prior, result: ClassResult, leading: int
     hyps = [(names.index(c["class"]), c["posterior"]) for c in result.classes[:leading]]
     if len(hyps) < 2 or result.best is None:
         return float(offsets[0])
-    _, pose, cam = result.best
-    motion, phase = model.poses[pose]
-    d0 = model.directions[cam]
+    if result.fit is not None:
+        motion, phase, d0 = result.fit.motion, result.fit.phase, result.fit.direction
+    else:
+        _, pose, cam = result.best
+        motion, phase = model.poses[pose]
+        d0 = model.directions[cam]
     meshes = [prior.mesh(model.classes[s].shape, prior.pose(motion, phase)) for s, _ in hyps]
     best, best_energy = float(offsets[0]), -1.0
     for off in offsets:

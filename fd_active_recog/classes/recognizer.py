@@ -10,6 +10,11 @@ channels, Shotton et al.'s truncated and normalised form, in [0, 1]) between the
 silhouettes. The posterior of a class is proportional to
 P_S(class) * sum over its verified combinations of P_A(pose) P_C(camera) L; the best
 combination's mesh is the reconstruction.
+
+With the fit on (`FitParams.enabled`, the default), the best combination only starts a search:
+every class's mesh is fitted to the query in pose and camera (`fitting.py`), and the posterior
+is P_S(class) * exp(-OCM_fit / (2 sigma_fit^2)) at each class's fit, normalised over the classes
+fitted; the best fit gives the shape, the pose, the camera and the reconstruction.
 """
 
 from __future__ import annotations
@@ -20,9 +25,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ImageError
-from .chamfer import chamfer_likelihood, mask_chamfer
+from .chamfer import chamfer_likelihood
 from .features import align_silhouette, features, integral_images
-from .training import ClassModel
+from .fitting import ALIGNED_THRESHOLD, ClassFitter, Fit, FitParams, MeshSilhouettes, QuerySilhouette
+from .training import RENDER, RENDER_DISTANCE_RADII, ClassModel
 
 
 @dataclass(frozen=True)
@@ -32,6 +38,10 @@ class ClassRecognizerParams:
     min_weight: float = 0.05  # the paper's cut for forest candidates
     max_candidates: int = 5  # per forest
     chamfer_sigma: float = 0.1  # of the [0, 1] chamfer cost: 0.02 more cost is one e-fold less likelihood
+    # At fitted poses the classes' costs lie within a few hundredths of each other: 0.0018 more
+    # cost is one e-fold (chosen on validation queries of other seeds than the benchmark's).
+    fit_sigma: float = 0.03
+    fit: FitParams = field(default_factory=FitParams)
 
 
 @dataclass
@@ -47,6 +57,7 @@ class ClassResult:
     combinations: int = 0  # (class, pose, camera) combinations verified
     flags: dict[str, bool] = field(default_factory=dict)
     error: str | None = None
+    fit: Fit | None = None  # the winning class's fitted pose and camera (None without the fit)
 
     def to_json(self) -> dict:
         """JSON-ready mapping (one line of `classes recognize`)."""
@@ -74,11 +85,27 @@ def check_silhouette(mask: np.ndarray) -> np.ndarray:
 class ClassRecognizer:
     """Recognises the class of one silhouette with a trained ClassModel."""
 
-    def __init__(self, model: ClassModel, params: ClassRecognizerParams = ClassRecognizerParams()) -> None:
+    def __init__(self, model: ClassModel, params: ClassRecognizerParams = ClassRecognizerParams(),
+                 family=None) -> None:
         self.model = model
         self.params = params
         self.gallery = model.classes
         self.poses = model.poses
+        self._family = family
+        self._fitter: ClassFitter | None = None
+
+    def fitter(self) -> ClassFitter:
+        """The pose-and-camera fitter of this model's prior (built on first use)."""
+        if self._fitter is None:
+            from . import priors
+
+            family = self._family or priors.family(self.model.manifest["prior"])
+            motions = [m for m, _ in self.poses]
+            self._fitter = ClassFitter(MeshSilhouettes(family, self.model.size, RENDER, RENDER_DISTANCE_RADII),
+                                       [dict(c.shape) for c in self.gallery],
+                                       max(motions.count(m) for m in set(motions)), len(self.model.directions),
+                                       self.params.fit)
+        return self._fitter
 
     def probabilities(self, aligned: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """P_S, P_A, P_C of one aligned silhouette."""
@@ -94,7 +121,7 @@ class ClassRecognizer:
         P_S, P_A, P_C = self.probabilities(aligned)
         t1 = time.perf_counter()
         cs, ca, cc = (_candidates(p, self.params) for p in (P_S, P_A, P_C))
-        query = aligned >= 0.5
+        query = QuerySilhouette(aligned >= ALIGNED_THRESHOLD)
         score = np.zeros(len(self.gallery))
         best, best_value = None, -1.0
         for s in cs:
@@ -103,29 +130,56 @@ class ClassRecognizer:
                     template = self.model.templates[s, a, c] >= 128
                     if not template.any():
                         continue
-                    likelihood = float(chamfer_likelihood(mask_chamfer(query, template), self.params.chamfer_sigma))
+                    likelihood = float(chamfer_likelihood(query.cost(template), self.params.chamfer_sigma))
                     value = P_S[s] * P_A[a] * P_C[c] * likelihood
                     score[s] += value
                     if value > best_value:
                         best, best_value = (int(s), int(a), int(c)), value
         t2 = time.perf_counter()
+        if best is None:
+            best = (int(np.argmax(score if score.any() else P_S)), int(np.argmax(P_A)), int(np.argmax(P_C)))
+        fit = None
+        if self.params.fit.enabled:
+            fit, score = self._fitted_scores(query, P_S, best)
+        t3 = time.perf_counter()
         total = score.sum()
         posterior = score / total if total > 0 else P_S
         order = np.argsort(-posterior, kind="stable")
         classes = [{"class": self.gallery[i].name, "posterior": round(float(posterior[i]), 6)}
                    for i in order if posterior[i] > 0]
-        if best is None:
-            best = (int(order[0]), int(np.argmax(P_A)), int(np.argmax(P_C)))
-        d = self.model.directions[best[2]]
-        motion, phase = self.poses[best[1]]
+        if fit is not None:
+            motion, phase, direction, shape_index = fit.motion, fit.phase, fit.direction, fit.class_index
+        else:
+            motion, phase = self.poses[best[1]]
+            direction, shape_index = self.model.directions[best[2]], best[0]
+        timings = {"forests": round((t1 - t0) * 1e3, 3), "verification": round((t2 - t1) * 1e3, 3)}
+        if fit is not None:
+            timings["fit"] = round((t3 - t2) * 1e3, 3)
+        timings["total"] = round((t3 - t0) * 1e3, 3)
         return ClassResult(
             classes,
-            dict(self.gallery[best[0]].shape),
-            {"motion": motion, "phase": round(phase, 4)},
-            {"azimuth_deg": round(float(np.degrees(np.arctan2(d[1], d[0]))), 2),
-             "elevation_deg": round(float(np.degrees(np.arcsin(np.clip(d[2], -1, 1)))), 2)},
+            dict(self.gallery[shape_index].shape),
+            {"motion": motion, "phase": round(float(phase), 4)},
+            {"azimuth_deg": round(float(np.degrees(np.arctan2(direction[1], direction[0]))), 2),
+             "elevation_deg": round(float(np.degrees(np.arcsin(np.clip(direction[2], -1, 1)))), 2)},
             best,
-            {"forests": round((t1 - t0) * 1e3, 3), "verification": round((t2 - t1) * 1e3, 3),
-             "total": round((t2 - t0) * 1e3, 3)},
+            timings,
             int(len(cs) * len(ca) * len(cc)),
+            fit=fit,
         )
+
+    def _fitted_scores(self, query: QuerySilhouette, P_S: np.ndarray,
+                       best: tuple[int, int, int]) -> tuple[Fit, np.ndarray]:
+        """Every class fitted from the best combination; scores P_S * exp(-OCM_fit / (2 sigma_fit^2))."""
+        motion, phase = self.poses[best[1]]
+        # A class the shape forest gives no weight cannot win P_S * L: it is not fitted.
+        order = [k for k in np.argsort(-P_S, kind="stable") if P_S[k] > 0]
+        _, fits = self.fitter().fit_all(query, best[0], motion, phase, self.model.directions[best[2]], order)
+        costs = np.array([f.cost for f in fits])
+        # Relative to the lowest cost: the likelihood's scale cancels in the normalisation.
+        likelihood = np.exp(-(costs - costs.min()) / (2.0 * self.params.fit_sigma**2))
+        score = np.zeros(len(self.gallery))
+        for f, lk in zip(fits, likelihood, strict=True):
+            score[f.class_index] = P_S[f.class_index] * lk
+        winner = fits[int(np.argmax([score[f.class_index] for f in fits]))]
+        return winner, score

@@ -64,7 +64,30 @@ def test_unseen_poses_and_cameras_are_classified(model_dir):
         result = rec.recognize_mask(mask)
         right += result.classes[0]["class"] == name
         assert abs(sum(c["posterior"] for c in result.classes) - 1) < 1e-6
+        # The answer's pose and camera are the winning class's fit, off the training grid.
+        fit = result.fit
+        assert fit is not None and fit.class_index == [c.name for c in m.classes].index(result.classes[0]["class"])
+        assert result.pose == {"motion": fit.motion, "phase": round(fit.phase, 4)} and "fit" in result.timings_ms
+        assert result.camera["azimuth_deg"] == pytest.approx(np.degrees(np.arctan2(fit.direction[1],
+                                                                                   fit.direction[0])), abs=0.01)
     assert right >= 9  # three well separated phenotypes
+
+
+def test_without_the_fit_the_templates_decide(model_dir):
+    from fd_active_recog.classes.fitting import FitParams
+    from fd_active_recog.classes.recognizer import ClassRecognizerParams
+
+    m = load_class_model(model_dir)
+    fam = human_family()
+    mesh = fam.mesh(fam.validate(GALLERY["heavy_short"]), fam.pose("walk", 0.55))
+    mask = np.pad(render_aligned(np.asarray(mesh.vertices), np.asarray(mesh.faces),
+                                 np.array([[0.3, -0.9, 0.2]]) / np.linalg.norm([0.3, -0.9, 0.2]), 120)[0] >= 128, 10)
+    plain = ClassRecognizer(m, ClassRecognizerParams(fit=FitParams(enabled=False))).recognize_mask(mask)
+    assert plain.fit is None and "fit" not in plain.timings_ms
+    assert plain.pose == {"motion": m.poses[plain.best[1]][0], "phase": round(m.poses[plain.best[1]][1], 4)}
+    fitted = ClassRecognizer(m).recognize_mask(mask)
+    # Both verify the same template combinations; the fit starts from the best of them.
+    assert fitted.best == plain.best and fitted.fit is not None and fitted.combinations == plain.combinations
 
 
 def test_bad_silhouettes_and_model_files_are_clear_errors(model_dir, tmp_path):
