@@ -34,6 +34,7 @@ from ..errors import ConfigError
 from ..geometry.camera import CameraIntrinsics
 from ..geometry.frames import look_at_rotation, make_transform
 from ..objects.render import render_model_silhouette
+from ..objects.silhouette_mesh import SilhouetteMesh
 from .features import RectanglePairs, align_silhouette, features, integral_images
 from .forest import ForestParams, RandomForest, similarity_weights
 
@@ -122,9 +123,13 @@ def render_aligned(vertices: np.ndarray, faces: np.ndarray, directions: np.ndarr
     R_obj_cam = look_at_rotation(-directions)
     out = np.zeros((len(directions), size, size), np.uint8)
     distance = RENDER_DISTANCE_RADII * float(np.linalg.norm(vertices, axis=1).max())
+    # For many directions the mesh is prepared once for the compiled renderer (the same pixels,
+    # 0.3 ms a view for the 27k-face body against 3.4 ms, after 20 ms of preparation).
+    prepared = SilhouetteMesh.of(vertices, faces, closed=True, weld=False) if len(directions) >= 8 else None
     for k, R in enumerate(R_obj_cam):
-        mask = render_model_silhouette(vertices, faces, make_transform(R.T, [0.0, 0.0, distance]), RENDER,
-                                       closed=True)
+        T = make_transform(R.T, [0.0, 0.0, distance])
+        mask = (prepared.render(T, RENDER).full() if prepared is not None
+                else render_model_silhouette(vertices, faces, T, RENDER, closed=True))
         if mask.any():
             out[k] = np.round(align_silhouette(mask, size) * 255).astype(np.uint8)
     return out
@@ -266,10 +271,13 @@ def train_class_model(prior_name: str, prior_factory: Callable[[], Any], gallery
     jittered = np.stack(rendered[len(jobs):]) if jitter else np.zeros((0, K, params.size, params.size), np.uint8)
     synth_s = time.perf_counter() - started
     pairs = RectanglePairs.random(params.features, params.size, np.random.default_rng(params.seed + 1))
-    main_imgs = templates.reshape(-1, params.size, params.size)
-    X = features(integral_images(main_imgs.astype(np.float32) / 255.0, np.float32), pairs)
-    Xj = features(integral_images(jittered.reshape(-1, params.size, params.size).astype(np.float32) / 255.0,
-                                  np.float32), pairs) if len(jittered) else np.zeros((0, params.features), np.float32)
+    # One feature matrix for both sets: F_A and F_C read its first rows (a view) and F_S all of it,
+    # so the paper's sizes (125,000 x 12,000 float32, 6 GB) are held once, not copied for F_S.
+    all_imgs = np.concatenate([templates.reshape(-1, params.size, params.size),
+                               jittered.reshape(-1, params.size, params.size)])
+    X_all = features(integral_images(all_imgs.astype(np.float32) / 255.0, np.float32), pairs)
+    del all_imgs
+    X = X_all[: N * M * K]
     label = np.indices((N, M, K)).reshape(3, -1)
     jitter_class = np.repeat(np.repeat(np.arange(N), max(1, params.perturbations // params.cameras)), K) \
         if len(jittered) else np.zeros(0, int)
@@ -283,7 +291,7 @@ def train_class_model(prior_name: str, prior_factory: Callable[[], Any], gallery
     D_S, D_A, D_C = (_mean_vertex_distances(v) for v in (rest, pose_meshes, camera_views))
     fp = ForestParams(n_trees=params.trees, max_depth=params.depth, seed=params.seed)
     forest_progress = bool(progress)
-    F_S = RandomForest.fit(np.concatenate([X, Xj]), np.concatenate([label[0], jitter_class]), fp,
+    F_S = RandomForest.fit(X_all, np.concatenate([label[0], jitter_class]), fp,
                            Pi=similarity_weights(D_S, _sigma(D_S)), workers=workers, progress=forest_progress)
     F_A = RandomForest.fit(X, label[1], fp, Pi=similarity_weights(D_A, _sigma(D_A)), workers=workers,
                            progress=forest_progress)
@@ -298,7 +306,7 @@ def train_class_model(prior_name: str, prior_factory: Callable[[], Any], gallery
         "poses": [list(p) for p in poses],
         "params": asdict(params),
         "mesh_distances": {"shape": D_S.tolist()},
-        "training_silhouettes": int(len(X) + len(Xj)),
+        "training_silhouettes": int(len(X_all)),
         "synthesis_seconds": round(synth_s, 3),
         "seconds": round(time.perf_counter() - started, 3),
     }
