@@ -96,24 +96,26 @@ def view_of(mesh, direction: np.ndarray) -> np.ndarray:
 
 
 def active(model, rec, count: int, seed: int) -> None:
-    """One view against one view plus a planned, or a random, second view (azimuth turn)."""
+    """One view against one view plus a planned second view, a random one (the mean over every
+    turn: the exact expectation of a uniformly drawn turn) and the best turn in hindsight."""
     from fd_active_recog.classes.active import OFFSETS_DEG, fuse, plan_second_view, turned
 
     fam = human_family()
     names = [c.name for c in model.classes]
-    rng = np.random.default_rng(seed + 1)
-    hits = {"one view": 0, "planned second view": 0, "random second view": 0}
+    hits = {"one view": 0.0, "planned second view": 0.0, "random second view (mean over the turns)": 0.0,
+            "best turn in hindsight": 0.0}
     plan_ms = []
-    qs = queries(model, count, seed + 2, with_scene=True)
-    for s, mask, mesh, d in qs:
+    for s, mask, mesh, d in queries(model, count, seed + 2, with_scene=True):
         first = rec.recognize_mask(mask)
         hits["one view"] += first.classes[0]["class"] == names[s]
         t0 = time.perf_counter()
         planned = plan_second_view(model, fam, first)
         plan_ms.append((time.perf_counter() - t0) * 1e3)
-        for name, off in (("planned second view", planned), ("random second view", float(rng.choice(OFFSETS_DEG)))):
-            second = rec.recognize_mask(view_of(mesh, turned(d, off)))
-            hits[name] += fuse([first, second], names)[0]["class"] == names[s]
+        right = {off: fuse([first, rec.recognize_mask(view_of(mesh, turned(d, off)))], names)[0]["class"] == names[s]
+                 for off in OFFSETS_DEG}
+        hits["planned second view"] += right[planned]
+        hits["random second view (mean over the turns)"] += np.mean(list(right.values()))
+        hits["best turn in hindsight"] += any(right.values())
     print(f"\n## Active class recognition: {count} scenes, a second view by an azimuth turn of 30-330 degrees")
     print("| views | top-1 % |")
     print("|---|---|")

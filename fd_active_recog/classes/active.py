@@ -1,13 +1,13 @@
-"""Active class recognition: when one view leaves the class open, a second view planned with the
-energy idea of method A, over class hypotheses instead of object hypotheses.
+"""Active class recognition: when one view leaves the class open, a second view planned over
+class hypotheses instead of object hypotheses, and the two views fused.
 
-After the first view, each of the leading classes is hypothesised at the first view's fitted pose
-and camera (or its best template combination without the fit). A candidate second view is the
-first camera turned about the vertical axis by an azimuth offset the arm can make; each
-hypothesis predicts its silhouette there (the prior's mesh at that pose, rendered from the
-turned camera and aligned), and the offset whose predictions are the most different (the
-posterior-weighted symmetric oriented chamfer cost between every pair of hypotheses) is taken.
-The two views' posteriors multiply (the views are independent given the class).
+After the first view, each of the leading classes is hypothesised at its own fitted pose and
+camera (`ClassResult.fits`; without the fit, at the best template combination). A candidate
+second view is the first camera turned about the vertical axis by an azimuth offset the arm can
+make; each hypothesis predicts its silhouette there (the prior's mesh at that pose, rendered from
+the turned camera and aligned). The offset taken is the one after which the true class is
+expected to be the likeliest (`expected_correct`), with the recognizer's own likelihood width.
+The two views' posteriors multiply (the views are taken as independent given the class).
 """
 
 from __future__ import annotations
@@ -16,9 +16,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .chamfer import mask_chamfer
+from ..errors import ConfigError
+from .fitting import MeshSilhouettes, QuerySilhouette
 from .recognizer import ClassResult
-from .training import ClassModel, render_aligned
+from .training import RENDER, RENDER_DISTANCE_RADII, ClassModel
 
 OFFSETS_DEG = tuple(range(30, 360, 30))  # azimuth turns the planner chooses from
 
@@ -30,31 +31,69 @@ def turned(direction: np.ndarray, offset_deg: float) -> np.ndarray:
     return np.array([c * direction[0] - s * direction[1], s * direction[0] + c * direction[1], direction[2]])
 
 
-def plan_second_view(model: ClassModel, prior, result: ClassResult, leading: int = 3,
-                     offsets: Sequence[float] = OFFSETS_DEG) -> float:
-    """The azimuth offset whose predicted silhouettes tell the leading class hypotheses apart best."""
+def expected_correct(prior: np.ndarray, cost: np.ndarray, sigma: float) -> float:
+    """sum_h pi_h P(h | S_h): the expected fused posterior of the true class when hypothesis h's predicted
+    silhouette is seen, with likelihoods exp(-OCM(S_h, S_g) / (2 sigma^2)) (cost: symmetric, zero diagonal)."""
+    pi = np.asarray(prior, dtype=np.float64)
+    L = np.exp(-np.asarray(cost, dtype=np.float64) / (2.0 * sigma**2))
+    return float((pi * pi * np.diag(L) / (L @ pi)).sum())
+
+
+def plan_second_view(model: ClassModel, prior, result: ClassResult, leading: int = 4,
+                     offsets: Sequence[float] = OFFSETS_DEG, sigma: float = 0.03, rule: str = "expected",
+                     silhouettes: MeshSilhouettes | None = None) -> float:
+    """The azimuth offset after which the true class is expected to be the likeliest.
+
+    Each leading hypothesis h (posterior pi_h, at its own fitted pose and camera when the result
+    has them) predicts its silhouette S_h(t) from the camera turned by t. Were h true, the second
+    view's likelihood of g is exp(-OCM(S_h(t), S_g(t)) / (2 sigma^2)), the recognizer's width, so
+    the fused posterior of h is pi_h L_hh / sum_g pi_g L_hg; the offset maximising its expectation
+    sum_h pi_h P(h | h, t) is taken (ties: the smallest turn). rule="separation" is the earlier
+    energy: the posterior-weighted sum of pairwise costs, which large differences between unlikely
+    hypotheses dominate.
+    """
+    if rule not in ("expected", "separation"):
+        raise ConfigError(f"second-view rule must be 'expected' or 'separation', not {rule!r}")
     names = [c.name for c in model.classes]
     hyps = [(names.index(c["class"]), c["posterior"]) for c in result.classes[:leading]]
     if len(hyps) < 2 or result.best is None:
         return float(offsets[0])
-    if result.fit is not None:
-        motion, phase, d0 = result.fit.motion, result.fit.phase, result.fit.direction
-    else:
-        _, pose, cam = result.best
-        motion, phase = model.poses[pose]
-        d0 = model.directions[cam]
-    meshes = [prior.mesh(model.classes[s].shape, prior.pose(motion, phase)) for s, _ in hyps]
-    best, best_energy = float(offsets[0]), -1.0
-    for off in offsets:
-        d = turned(d0, off)[None]
-        sil = [render_aligned(np.asarray(m.vertices), np.asarray(m.faces), d, model.size)[0] >= 128 for m in meshes]
-        energy = 0.0
-        for i in range(len(hyps)):
-            for j in range(i + 1, len(hyps)):
-                if sil[i].any() and sil[j].any():
-                    energy += hyps[i][1] * hyps[j][1] * mask_chamfer(sil[i], sil[j])
-        if energy > best_energy:
-            best, best_energy = float(off), energy
+    fits = {f.class_index: f for f in result.fits}
+    views = []  # (class, motion, phase, first direction) of each hypothesis
+    for k, _ in hyps:
+        if k in fits:
+            views.append((k, fits[k].motion, fits[k].phase, fits[k].direction))
+        elif result.fit is not None:
+            views.append((k, result.fit.motion, result.fit.phase, result.fit.direction))
+        else:
+            motion, phase = model.poses[result.best[1]]
+            views.append((k, motion, phase, model.directions[result.best[2]]))
+    sil = silhouettes or MeshSilhouettes(prior, model.size, RENDER, RENDER_DISTANCE_RADII)
+    pi = np.array([w for _, w in hyps], dtype=np.float64)
+    pi = pi / pi.sum()
+    best, best_value = float(offsets[0]), -np.inf
+    try:
+        meshes = [sil.posed(model.classes[k].shape, motion, phase) for k, motion, phase, _ in views]
+
+        def costs(off: float) -> np.ndarray:
+            predicted = [sil.aligned(m, turned(d, off)) for m, (_, _, _, d) in zip(meshes, views, strict=True)]
+            n = len(predicted)
+            cost = np.zeros((n, n))
+            for i in range(n):
+                q = QuerySilhouette(predicted[i]) if predicted[i].any() else None
+                for j in range(i + 1, n):
+                    cost[i, j] = cost[j, i] = q.cost(predicted[j]) if q is not None else 1.0
+            return cost
+
+        for off in offsets:
+            cost = costs(off)
+            value = (float((np.outer(pi, pi) * np.triu(cost, 1)).sum()) if rule == "separation"
+                     else expected_correct(pi, cost, sigma))
+            if value > best_value + 1e-12:
+                best, best_value = float(off), value
+    finally:
+        if silhouettes is None:
+            sil.clear()
     return best
 
 

@@ -58,6 +58,7 @@ class ClassResult:
     flags: dict[str, bool] = field(default_factory=dict)
     error: str | None = None
     fit: Fit | None = None  # the winning class's fitted pose and camera (None without the fit)
+    fits: list[Fit] = field(default_factory=list)  # every fitted class's fit
 
     def to_json(self) -> dict:
         """JSON-ready mapping (one line of `classes recognize`)."""
@@ -138,9 +139,9 @@ class ClassRecognizer:
         t2 = time.perf_counter()
         if best is None:
             best = (int(np.argmax(score if score.any() else P_S)), int(np.argmax(P_A)), int(np.argmax(P_C)))
-        fit = None
+        fit, fits = None, []
         if self.params.fit.enabled:
-            fit, score = self._fitted_scores(query, P_S, best)
+            fit, fits, score = self._fitted_scores(query, P_S, best)
         t3 = time.perf_counter()
         total = score.sum()
         posterior = score / total if total > 0 else P_S
@@ -166,10 +167,11 @@ class ClassRecognizer:
             timings,
             int(len(cs) * len(ca) * len(cc)),
             fit=fit,
+            fits=fits,
         )
 
     def _fitted_scores(self, query: QuerySilhouette, P_S: np.ndarray,
-                       best: tuple[int, int, int]) -> tuple[Fit, np.ndarray]:
+                       best: tuple[int, int, int]) -> tuple[Fit, list[Fit], np.ndarray]:
         """Every class fitted from the best combination; scores P_S * exp(-OCM_fit / (2 sigma_fit^2))."""
         motion, phase = self.poses[best[1]]
         # A class the shape forest gives no weight cannot win P_S * L: it is not fitted.
@@ -182,4 +184,4 @@ class ClassRecognizer:
         for f, lk in zip(fits, likelihood, strict=True):
             score[f.class_index] = P_S[f.class_index] * lk
         winner = fits[int(np.argmax([score[f.class_index] for f in fits]))]
-        return winner, score
+        return winner, fits, score

@@ -183,7 +183,13 @@ def test_a_second_view_is_planned_among_the_turns_and_the_views_fuse(model_dir):
 
     first = rec.recognize_mask(view(d))
     off = plan_second_view(m, fam, first)
-    assert off in OFFSETS_DEG
+    assert off in OFFSETS_DEG and plan_second_view(m, fam, first) == off  # deterministic
+    assert plan_second_view(m, fam, first, rule="separation") in OFFSETS_DEG
+    with pytest.raises(ConfigError, match="rule"):
+        plan_second_view(m, fam, first, rule="widest")
+    # Each hypothesis is predicted at its own fit: the result carries one per fitted class.
+    assert {f.class_index for f in first.fits} >= {[c.name for c in m.classes].index(c["class"])
+                                                   for c in first.classes}
     assert np.allclose(np.linalg.norm(turned(d, off)), 1) and turned(d, off)[2] == pytest.approx(d[2])
     fused = fuse([first, rec.recognize_mask(view(turned(d, off)))], [c.name for c in m.classes])
     assert abs(sum(c["posterior"] for c in fused) - 1) < 1e-5

@@ -5,6 +5,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from fd_active_recog.classes.chamfer import (
     mask_chamfer,
@@ -112,3 +114,25 @@ def test_fit_parameters_are_checked():
                 dict(elevation_step_deg=0.0), dict(max_classes=0)):
         with pytest.raises(ConfigError):
             FitParams(**bad)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000))
+def test_the_expected_posterior_of_the_truth_runs_from_no_information_to_certainty(seed):
+    from fd_active_recog.classes.active import expected_correct
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 6))
+    pi = rng.dirichlet(np.ones(n))
+    cost = rng.uniform(0, 0.2, (n, n))
+    cost = np.triu(cost, 1) + np.triu(cost, 1).T
+    value = expected_correct(pi, cost, 0.03)
+    # Identical predictions leave the first view's posterior: sum pi_h^2; far apart ones settle it.
+    assert expected_correct(pi, np.zeros((n, n)), 0.03) == pytest.approx(float((pi**2).sum()))
+    assert expected_correct(pi, 10.0 * (1 - np.eye(n)), 0.03) == pytest.approx(1.0)
+    assert float((pi**2).sum()) - 1e-12 <= value <= 1.0 + 1e-12
+    # Moving two predictions further apart never lowers it.
+    i, j = rng.choice(n, 2, replace=False)
+    wider = cost.copy()
+    wider[i, j] = wider[j, i] = cost[i, j] + 0.05
+    assert expected_correct(pi, wider, 0.03) >= value - 1e-12
