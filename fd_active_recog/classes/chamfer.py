@@ -43,7 +43,6 @@ import numpy as np
 from scipy import ndimage
 
 from ..errors import ConfigError, ImageError
-from .chamfer_kernel import nearest_edges
 
 # Box half-width (contour steps) of the tangent estimate.
 DEFAULT_STEP = 3
@@ -181,15 +180,19 @@ def _template_ids(points: np.ndarray, angles: np.ndarray, offsets: np.ndarray | 
     return P, A, ids, off.size - 1
 
 
-def point_costs(points: np.ndarray, angles: np.ndarray, odt: OrientedDistanceTransform, lam: float = 0.5,
-                tau: float = 20.0, spread: int | None = 1) -> np.ndarray:
-    """Per-point oriented chamfer cost (1 - lam) d_loc + lam d_orient (Shotton 2008 eq. (2), paper eq. (9))."""
+def _check_cost_parameters(lam: float, tau: float, spread: int | None) -> None:
     if not 0.0 <= lam <= 1.0:
         raise ConfigError(f"the orientation weight lam must be in [0, 1], got {lam!r}")
     if not tau > 0:
         raise ConfigError(f"the truncation tau must be > 0, got {tau!r}")
     if spread is not None and (int(spread) != spread or spread < 0):
         raise ConfigError(f"the channel spread must be None or a whole number >= 0, got {spread!r}")
+
+
+def point_costs(points: np.ndarray, angles: np.ndarray, odt: OrientedDistanceTransform, lam: float = 0.5,
+                tau: float = 20.0, spread: int | None = 1) -> np.ndarray:
+    """Per-point oriented chamfer cost (1 - lam) d_loc + lam d_orient (Shotton 2008 eq. (2), paper eq. (9))."""
+    _check_cost_parameters(lam, tau, spread)
     P = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     phi = np.mod(np.asarray(angles, dtype=np.float64).reshape(-1), np.pi)
     H, W = odt.shape
@@ -271,10 +274,15 @@ def oriented_chamfer_to_edges(points: np.ndarray, angles: np.ndarray, edge_point
     (the transform keeps one of them; here the first in the edges' order): for a few hundred edge points an
     exhaustive search costs less than the nine distance transforms.
     """
+    from .chamfer_kernel import nearest_edges  # numba, loaded by the first fit
+
+    _check_cost_parameters(lam, tau, spread)
     P = np.rint(np.asarray(points, dtype=np.float64).reshape(-1, 2))
     E = np.rint(np.asarray(edge_points, dtype=np.float64).reshape(-1, 2))
     if len(P) == 0 or len(E) == 0:
         raise ConfigError("both point sets need at least one point")
+    if len(angles) != len(P) or len(edge_angles) != len(E):
+        raise ConfigError("each point set needs one orientation per point")
     phi = np.mod(np.asarray(angles, dtype=np.float64).reshape(-1), np.pi)
     psi = np.mod(np.asarray(edge_angles, dtype=np.float64).reshape(-1), np.pi)
     nearest, d2 = nearest_edges(P, orientation_channels(phi, channels), E, orientation_channels(psi, channels),

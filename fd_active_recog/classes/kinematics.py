@@ -149,6 +149,13 @@ def skin_vertices(
     """Linear-blend skinning of (V, 3) vertices by per-vertex bones (V, K), weights (V, K), skin matrices (B, 4, 4)."""
     from .skin_kernel import skin as compiled
 
+    V, K = np.shape(bone_index)
+    if np.shape(vertices) != (V, 3) or np.shape(bone_weight) != (V, K) or np.ndim(skin) != 3 \
+            or np.shape(skin)[1:] != (4, 4):
+        raise ValueError(f"skinning needs (V, 3) vertices, (V, K) bones and weights and (B, 4, 4) matrices, got "
+                         f"{np.shape(vertices)}, {np.shape(bone_index)}, {np.shape(bone_weight)}, {np.shape(skin)}")
+    if V and K and (np.min(bone_index) < 0 or np.max(bone_index) >= len(skin)):
+        raise ValueError(f"bone indices must lie in [0, {len(skin)}): the compiled loop reads them unchecked")
     return compiled(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(bone_index, dtype=np.int64),
                     np.ascontiguousarray(bone_weight, dtype=np.float64), np.ascontiguousarray(skin, dtype=np.float64))
 

@@ -1,8 +1,9 @@
 """Compiled linear-blend skinning, the inner loop of posing a body (method C's fits pose ~100 per query).
 
-numpy's version gathers a (V, K, 12) array of bone rows and contracts it: 5 ms for MakeHuman's
-13,380 vertices with up to K bones each, nearly all of it temporaries. This loop does the same
-arithmetic per vertex in about a fifth of that. Compiled on first use and cached on disk.
+numpy's version gathers a (V, K, 12) array of bone rows and contracts it: 3.8 ms for MakeHuman's
+13,380 vertices with up to 9 bones each, nearly all of it temporaries. This loop does the same
+arithmetic per vertex in 0.47 ms. Compiled on first use and cached on disk; inputs are checked
+by `kinematics.skin_vertices`, the loop reads them unchecked.
 """
 
 from __future__ import annotations

@@ -72,7 +72,7 @@ class SilhouetteMesh:
     other_edge: np.ndarray  # (I,) incidences on those edges: which edge (index into other_ends) ...
     other_face: np.ndarray  # (I,) ... which face ...
     other_sense: np.ndarray  # (I,) ... and its sense
-    source: np.ndarray | None = None  # (V,) the input vertex each welded vertex was taken from
+    source: np.ndarray | None = None  # (V,) the input vertex each vertex was taken from; None: not movable
 
     @classmethod
     def of(cls, vertices: np.ndarray, faces: np.ndarray, closed: bool | None = None,
@@ -83,11 +83,13 @@ class SilhouetteMesh:
         opposite directions, and a positive volume. An articulated mesh that will be `moved` is
         not welded: two parts that touch in one pose come apart in another.
         """
-        vertices = np.asarray(vertices, dtype=np.float64)
+        vertices = np.array(vertices, dtype=np.float64, order="C")  # a copy: the caller's array may change
         if weld:
             unique, source, inverse = np.unique(vertices, axis=0, return_index=True, return_inverse=True)
         else:
             unique, source, inverse = vertices, np.arange(len(vertices)), np.arange(len(vertices))
+        if len(unique) < len(vertices):
+            source = None  # welding merged vertices: moving them apart later would be silently wrong
         welded = inverse.reshape(-1)[np.asarray(faces, dtype=np.int64)]
         a, b, c = welded.T
         welded = welded[(a != b) & (b != c) & (c != a)]
@@ -127,8 +129,12 @@ class SilhouetteMesh:
         vertices; the face planes and the bounding sphere are recomputed.
         """
         if self.source is None:
-            raise ValueError("this SilhouetteMesh was not built by SilhouetteMesh.of: it cannot be moved")
-        V = np.ascontiguousarray(np.asarray(vertices, dtype=np.float64)[self.source])
+            raise ValueError("this SilhouetteMesh cannot be moved: it was not built by SilhouetteMesh.of, or "
+                             "welding merged vertices (build it with weld=False)")
+        vertices = np.asarray(vertices, dtype=np.float64)
+        if vertices.shape != (len(self.source), 3):
+            raise ValueError(f"moved() needs the {len(self.source)} input vertices, got shape {vertices.shape}")
+        V = np.ascontiguousarray(vertices[self.source])
         normals, offsets = face_planes(V, np.ascontiguousarray(self.faces, dtype=np.int64))
         return replace(self, vertices=V, normals=normals, offsets=offsets,
                        radius=float(np.sqrt(np.einsum("ij,ij->i", V, V).max(initial=0.0))))

@@ -1,6 +1,7 @@
 """The compiled linear-blend skinning (the inner loop of posing a body)."""
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -20,6 +21,16 @@ def test_the_compiled_skinning_is_linear_blend_skinning(seed):
     # v' = sum_k w_k S_{b_k} [v; 1]
     expected = np.einsum("vk,vkij,vj->vi", weight, mats[index][:, :, :3, :], np.c_[vertices, np.ones(V)])
     np.testing.assert_allclose(skin_vertices(vertices, index, weight, mats), expected, atol=1e-12)
-    # float32 inputs and non-contiguous views are taken as they are given
-    np.testing.assert_allclose(skin_vertices(vertices.astype(np.float32)[:, :], index, weight.astype(np.float32),
-                                             mats), expected, atol=1e-5)
+    # float32, int32 and Fortran-ordered inputs are converted, not misread
+    np.testing.assert_allclose(skin_vertices(np.asfortranarray(vertices.astype(np.float32)), index.astype(np.int32),
+                                             np.asfortranarray(weight), mats), expected, atol=1e-5)
+
+
+def test_bad_skinning_inputs_are_refused_before_the_unchecked_loop():
+    v, w, mats = np.zeros((4, 3)), np.ones((4, 2)), np.tile(np.eye(4), (3, 1, 1))
+    with pytest.raises(ValueError, match="bone indices"):
+        skin_vertices(v, np.full((4, 2), 3), w, mats)
+    with pytest.raises(ValueError, match="bone indices"):
+        skin_vertices(v, np.full((4, 2), -1), w, mats)
+    with pytest.raises(ValueError, match="skinning needs"):
+        skin_vertices(v[:3], np.zeros((4, 2), int), w, mats)
