@@ -387,7 +387,10 @@ def cmd_classes(args: argparse.Namespace) -> int:
         return 0
     model = load_class_model(args.model)
     camera = load_camera_info(args.camera_info)
-    recognizer = ClassRecognizer(model)
+    from .classes.fitting import FitParams
+    from .classes.recognizer import ClassRecognizerParams
+
+    recognizer = ClassRecognizer(model, ClassRecognizerParams(fit=FitParams(enabled=not args.no_fit)))
     prior = priors.family(model.manifest["prior"]) if args.mesh_out else None
     failures = 0
     from .silhouette.contour import extract_contour
@@ -408,7 +411,7 @@ def cmd_classes(args: argparse.Namespace) -> int:
                 check_silhouette(mask)  # raises: a border-cut silhouette cannot be classified
             result = recognizer.recognize_mask(mask)
             out = result.to_json()
-            out["flags"] = contour.flags()
+            out["flags"] = {**out["flags"], **contour.flags()}
             if prior is not None and result.best is not None:
                 Path(args.mesh_out).mkdir(parents=True, exist_ok=True)
                 motion, phase = ((result.fit.motion, result.fit.phase) if result.fit is not None
@@ -590,6 +593,9 @@ def build_parser() -> argparse.ArgumentParser:
     cr.add_argument("--model", required=True, help="model folder from 'classes build'")
     cr.add_argument("--camera-info", required=True, help="ROS camera_info YAML of the camera")
     cr.add_argument("--mesh-out", help="folder for each image's reconstruction (.ply)")
+    cr.add_argument("--no-fit", action="store_true",
+                    help="verify at the training grid's templates only (about 30 ms a query instead of 0.5 s; "
+                         "less accurate, docs/classes.md)")
     cl.set_defaults(func=cmd_classes)
 
     d = sub.add_parser("demo", help="one active-recognition episode: simulated arm + recognizer over ROS 2")

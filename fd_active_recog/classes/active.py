@@ -8,6 +8,10 @@ make; each hypothesis predicts its silhouette there (the prior's mesh at that po
 the turned camera and aligned). The offset taken is the one after which the true class is
 expected to be the likeliest (`expected_correct`), with the recognizer's own likelihood width.
 The two views' posteriors multiply (the views are taken as independent given the class).
+
+Measured (docs/benchmarks.md): after one view at 80 %, any turn but the half turn helps, and the
+planned turn was no better than a random one on the validation scenes (88.3 % against 88.2 %)
+and 3.3 points better on the benchmark's.
 """
 
 from __future__ import annotations
@@ -36,7 +40,9 @@ def expected_correct(prior: np.ndarray, cost: np.ndarray, sigma: float) -> float
     silhouette is seen, with likelihoods exp(-OCM(S_h, S_g) / (2 sigma^2)) (cost: symmetric, zero diagonal)."""
     pi = np.asarray(prior, dtype=np.float64)
     L = np.exp(-np.asarray(cost, dtype=np.float64) / (2.0 * sigma**2))
-    return float((pi * pi * np.diag(L) / (L @ pi)).sum())
+    # (L pi)_h >= pi_h L_hh = pi_h > 0 wherever pi_h > 0; a hypothesis of no weight adds nothing.
+    live = pi > 0
+    return float((pi[live] ** 2 * np.diag(L)[live] / (L @ pi)[live]).sum())
 
 
 def plan_second_view(model: ClassModel, prior, result: ClassResult, leading: int = 4,
@@ -46,7 +52,8 @@ def plan_second_view(model: ClassModel, prior, result: ClassResult, leading: int
 
     Each leading hypothesis h (posterior pi_h, at its own fitted pose and camera when the result
     has them) predicts its silhouette S_h(t) from the camera turned by t. Were h true, the second
-    view's likelihood of g is exp(-OCM(S_h(t), S_g(t)) / (2 sigma^2)), the recognizer's width, so
+    view's likelihood of g is exp(-OCM(S_h(t), S_g(t)) / (2 sigma^2)) (sigma: the recognizer's default
+    fit_sigma; pass another recognizer's), so
     the fused posterior of h is pi_h L_hh / sum_g pi_g L_hg; the offset maximising its expectation
     sum_h pi_h P(h | h, t) is taken (ties: the smallest turn). rule="separation" is the earlier
     energy: the posterior-weighted sum of pairwise costs, which large differences between unlikely

@@ -3,8 +3,9 @@
 The forests' candidates and the stored training silhouettes sit on the training grid of poses
 and cameras, so the nearest template differs from the query in pose and camera about as much as
 in shape, and the likelihood (5) then ranks classes by how near the grid they happen to fall.
-Here each gallery class's mesh is fitted instead: the pose latent x_A = (motion, phase) and the
-camera gamma = (azimuth, elevation) are refined by a compass search on the oriented chamfer
+Here each gallery class's mesh is fitted instead: the pose latent's phase (the motion stays the
+best combination's) and the camera gamma = (azimuth, elevation) are refined by a compass search
+on the oriented chamfer
 cost between the query and the silhouette the prior's mesh projects there, and the likelihood
 (5) is taken at the fit. The paper's inference verifies its candidates by the same projection of
 the mesh; the search replaces the discrete candidate set by a local continuous one.
@@ -132,6 +133,8 @@ class MeshSilhouettes:
     def posed(self, shape: dict, motion: str, phase: float) -> SilhouetteMesh:
         """The body of a shape in a pose, ready for renders."""
         phase = float(phase) % 1.0
+        if phase >= 1.0:  # (-1e-17) % 1.0 is 1.0: one pose, one key
+            phase = 0.0
         key = (tuple(sorted(shape.items())), motion, round(phase, 9))
         hit = self._posed.get(key)
         if hit is None:
@@ -208,7 +211,8 @@ class ClassFitter:
             return query.cost(self.silhouettes.aligned(mesh, direction_of(x[1], x[2])))
 
         x, c, n = compass_search(cost, x0, steps, min_scale, axes)
-        return Fit(class_index, motion, float(x[0] % 1.0), float(x[1]), float(x[2]), float(c), n)
+        phase = float(x[0] % 1.0)
+        return Fit(class_index, motion, 0.0 if phase >= 1.0 else phase, float(x[1]), float(x[2]), float(c), n)
 
     def fit_all(self, query: QuerySilhouette, start_class: int, motion: str, phase: float,
                 direction: np.ndarray, order: Sequence[int]) -> tuple[Fit, list[Fit]]:
@@ -218,15 +222,18 @@ class ClassFitter:
         el = float(np.clip(el, lo, hi))
         steps = np.array([0.5 / max(1, self.poses_per_motion), np.pi / max(1, self.cameras),
                           np.radians(self.params.elevation_step_deg)])
+        axes = None if self.params.class_fits_phase else (1, 2)
+        fits = []
         try:
             shared = self.fit_one(query, start_class, motion, (phase, az, el), steps, self.params.pose_min_scale)
             x = (shared.phase, shared.azimuth, shared.elevation)
-            axes = None if self.params.class_fits_phase else (1, 2)
-            fits = [self.fit_one(query, int(k), motion, x, steps / 2, self.params.class_min_scale, axes)
-                    for k in list(order)[: self.params.max_classes]]
+            for k in list(order)[: self.params.max_classes]:
+                # A class's posed bodies are dead once its fit ends (the cache key holds the shape):
+                # clearing here bounds the cache to one class, some 30 bodies of 1.2 MB.
+                self.silhouettes.clear()
+                # Each class's fit starts at the shared fit and only accepts improvements, so the
+                # start class's own fit is never worse than the shared one.
+                fits.append(self.fit_one(query, int(k), motion, x, steps / 2, self.params.class_min_scale, axes))
         finally:
             self.silhouettes.clear()
-        for f in fits:
-            if f.class_index == shared.class_index and shared.cost < f.cost:
-                f.phase, f.azimuth, f.elevation, f.cost = shared.phase, shared.azimuth, shared.elevation, shared.cost
         return shared, fits

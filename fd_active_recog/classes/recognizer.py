@@ -19,12 +19,13 @@ fitted; the best fit gives the shape, the pose, the camera and the reconstructio
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import ImageError
+from ..errors import ConfigError, ImageError
 from .chamfer import chamfer_likelihood
 from .features import align_silhouette, features, integral_images
 from .fitting import ALIGNED_THRESHOLD, ClassFitter, Fit, FitParams, MeshSilhouettes, QuerySilhouette
@@ -59,12 +60,13 @@ class ClassResult:
     error: str | None = None
     fit: Fit | None = None  # the winning class's fitted pose and camera (None without the fit)
     fits: list[Fit] = field(default_factory=list)  # every fitted class's fit
+    fit_error: str | None = None  # why the fit was skipped (the prior's assets missing): grid-only answer
 
     def to_json(self) -> dict:
         """JSON-ready mapping (one line of `classes recognize`)."""
         return {"classes": self.classes, "shape": self.shape, "pose": self.pose, "camera": self.camera,
                 "combinations": self.combinations, "flags": self.flags, "error": self.error,
-                "timings_ms": self.timings_ms}
+                "fit_error": self.fit_error, "timings_ms": self.timings_ms}
 
 
 def _candidates(p: np.ndarray, params: ClassRecognizerParams) -> np.ndarray:
@@ -84,7 +86,8 @@ def check_silhouette(mask: np.ndarray) -> np.ndarray:
 
 
 class ClassRecognizer:
-    """Recognises the class of one silhouette with a trained ClassModel."""
+    """Recognises the class of one silhouette with a trained ClassModel (one query at a time: a lock
+    serialises callers, since the fit's mesh cache and the prior's shape cache are per instance)."""
 
     def __init__(self, model: ClassModel, params: ClassRecognizerParams = ClassRecognizerParams(),
                  family=None) -> None:
@@ -94,6 +97,8 @@ class ClassRecognizer:
         self.poses = model.poses
         self._family = family
         self._fitter: ClassFitter | None = None
+        self._fit_error: str | None = None
+        self._lock = threading.Lock()
 
     def fitter(self) -> ClassFitter:
         """The pose-and-camera fitter of this model's prior (built on first use)."""
@@ -116,6 +121,19 @@ class ClassRecognizer:
 
     def recognize_mask(self, mask: np.ndarray) -> ClassResult:
         """Class posterior (6) of a binary silhouette, with the best shape, pose and camera."""
+        with self._lock:
+            return self._recognize(mask)
+
+    def _available_fitter(self) -> ClassFitter | None:
+        """The fitter, or None (with the reason kept) when the model's prior cannot be loaded."""
+        if self._fitter is None and self._fit_error is None:
+            try:
+                self.fitter()
+            except ConfigError as exc:  # e.g. the MakeHuman assets are not installed
+                self._fit_error = f"the fit needs the {self.model.manifest.get('prior')!r} prior: {exc}"
+        return self._fitter
+
+    def _recognize(self, mask: np.ndarray) -> ClassResult:
         t0 = time.perf_counter()
         m = check_silhouette(mask)
         aligned = align_silhouette(m, self.model.size)
@@ -139,9 +157,12 @@ class ClassRecognizer:
         t2 = time.perf_counter()
         if best is None:
             best = (int(np.argmax(score if score.any() else P_S)), int(np.argmax(P_A)), int(np.argmax(P_C)))
-        fit, fits = None, []
+        fit, fits, fit_error = None, [], None
         if self.params.fit.enabled:
-            fit, fits, score = self._fitted_scores(query, P_S, best)
+            if self._available_fitter() is not None:
+                fit, fits, score = self._fitted_scores(query, P_S, best)
+            else:
+                fit_error = self._fit_error
         t3 = time.perf_counter()
         total = score.sum()
         posterior = score / total if total > 0 else P_S
@@ -168,6 +189,7 @@ class ClassRecognizer:
             int(len(cs) * len(ca) * len(cc)),
             fit=fit,
             fits=fits,
+            fit_error=fit_error,
         )
 
     def _fitted_scores(self, query: QuerySilhouette, P_S: np.ndarray,
@@ -183,5 +205,8 @@ class ClassRecognizer:
         score = np.zeros(len(self.gallery))
         for f, lk in zip(fits, likelihood, strict=True):
             score[f.class_index] = P_S[f.class_index] * lk
-        winner = fits[int(np.argmax([score[f.class_index] for f in fits]))]
+        # The winner is the ranking's first: np.argmax and the stable ranking both take the lowest
+        # class index on a tie.
+        top = int(np.argmax(score))
+        winner = next(f for f in fits if f.class_index == top)
         return winner, fits, score

@@ -148,6 +148,8 @@ PARAMETERS = {
                        read_only=True),
     "class_model": Param("", description="model folder from fd-active-recog classes build: ~/recognize also "
                                          "answers the class of the last view's silhouette"),
+    "class_fit": Param(True, description="fit each class's mesh in pose and camera (about 0.5 s a class query); "
+                                         "false: verify at the training grid's templates only (about 30 ms)"),
     "depth_timeout": Param(0.5, non_negative, ">= 0 (seconds)",
                            "s to wait for the depth image of a view's image before going on without it"),
 }
@@ -444,15 +446,18 @@ class RecognizerNode(Node):
 
     def _classify(self, engine: Engine) -> dict:
         """`class` and `classes` of the last view's silhouette (method C), or `class_error`."""
-        from ..classes.recognizer import ClassRecognizer
+        from ..classes.fitting import FitParams
+        from ..classes.recognizer import ClassRecognizer, ClassRecognizerParams
         from ..classes.training import load_class_model
 
         path = str(self._param("class_model"))
         try:
             p = Path(path)
-            key = (path, p.stat().st_mtime if p.exists() else None)
+            fit = bool(self._param("class_fit"))
+            key = (path, p.stat().st_mtime if p.exists() else None, fit)
             if self._classes is None or self._classes[0] != key:
-                self._classes = (key, ClassRecognizer(load_class_model(path)))
+                self._classes = (key, ClassRecognizer(load_class_model(path),
+                                                      ClassRecognizerParams(fit=FitParams(enabled=fit))))
             masks = [proposal.mask for _, proposal in engine.seen if proposal.mask is not None]
             if not masks:
                 raise FdError("no view gave a silhouette")
@@ -461,7 +466,10 @@ class RecognizerNode(Node):
             self.get_logger().error(f"class recognition failed: {exc}")
             return {"class": None, "classes": [], "class_error": str(exc)}
         top = result.classes[0]["class"] if result.classes else None
-        return {"class": top, "classes": result.classes, "class_shape": result.shape, "class_pose": result.pose}
+        out = {"class": top, "classes": result.classes, "class_shape": result.shape, "class_pose": result.pose}
+        if result.fit_error:
+            out["class_fit_error"] = result.fit_error  # answered from the grid's templates only
+        return out
 
     def _on_recognize(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         if not self._episode.acquire(blocking=False):

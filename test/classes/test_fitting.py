@@ -101,7 +101,7 @@ def test_the_fit_recovers_an_off_grid_pose_and_ranks_the_true_class_first():
     assert [f.class_index for f in fits] == [0, 1, 2]
     assert shared.cost < 0.5 * start_cost
     best = min(fits, key=lambda f: f.cost)
-    assert best.class_index == 1 and best.cost <= shared.cost
+    assert best.class_index == 1 and all(f.cost > 2 * best.cost for f in fits if f is not best)
     true_direction = direction_of(truth["azimuth"], truth["elevation"])
     start_error = np.arccos(np.clip(direction_of(start["azimuth"], start["elevation"]) @ true_direction, -1, 1))
     assert np.arccos(np.clip(best.direction @ true_direction, -1, 1)) < 0.8 * start_error
