@@ -5,6 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
+from mask_shapes import blobs
 
 from fd_active_recog.classes.chamfer import (
     OrientedDistanceTransform,
@@ -175,16 +176,6 @@ def test_bad_parameters_raise_config_error():
             oriented_chamfer(p, f, odt, **kw)
     with pytest.raises(ConfigError):
         oriented_chamfer(p, f, odt, offsets=[0, 0, len(p)])
-
-
-def blobs(seed: int, size: int = 64) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    m = np.zeros((size, size), np.uint8)
-    for _ in range(3):
-        c = tuple(int(v) for v in rng.integers(18, size - 18, 2))
-        axes = tuple(int(v) for v in rng.integers(5, 14, 2))
-        cv2.ellipse(m, c, axes, float(rng.uniform(0, 180)), 0, 360, 1, -1)
-    return m
 
 
 def reference_to_edges(points, angles, edges, edge_angles, lam=0.5, tau=20.0, spread=1, channels=8):

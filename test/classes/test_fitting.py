@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from mask_shapes import blobs
 
 from fd_active_recog.classes.chamfer import (
     mask_chamfer,
@@ -27,16 +27,6 @@ from fd_active_recog.errors import ConfigError
 LAMPS = [{"lower_arm": 0.0, "upper_arm": 0.0, "base_radius": 1.0},
          {"lower_arm": 1.0, "upper_arm": 1.0, "base_radius": 0.0, "head_radius": 0.0},
          {"head_radius": 1.0, "head_depth": 1.0}]
-
-
-def blobs(seed: int, size: int = 64) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    m = np.zeros((size, size), np.uint8)
-    for _ in range(3):
-        c = tuple(int(v) for v in rng.integers(18, size - 18, 2))
-        axes = tuple(int(v) for v in rng.integers(5, 14, 2))
-        cv2.ellipse(m, c, axes, float(rng.uniform(0, 180)), 0, 360, 1, -1)
-    return m
 
 
 @pytest.mark.parametrize("seed", range(4))
