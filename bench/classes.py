@@ -56,10 +56,15 @@ def model_for(params: ClassTrainingParams):
     gallery = read_classes(GALLERY, fam.parameters, fam.validate)
     import hashlib
 
+    import fd_active_recog.classes.features as features_module
     import fd_active_recog.classes.training as training
+    import fd_active_recog.objects.outline_kernel as outline_kernel
+    import fd_active_recog.objects.silhouette_mesh as silhouette_mesh
 
-    # Keyed by the training code too: a model built by other code is not reused.
-    code = hashlib.sha256(Path(training.__file__).read_bytes()).hexdigest()[:12]
+    # Keyed by the code that makes the model too (synthesis, renderer, features): a model built by
+    # other code is not reused.
+    code = hashlib.sha256(b"".join(Path(m.__file__).read_bytes() for m in (
+        training, features_module, silhouette_mesh, outline_kernel))).hexdigest()[:12]
     key = "_".join(str(v) for v in (params.poses, params.cameras, params.perturbations, params.features,
                                      params.trees, params.depth, params.seed, code))
     path = cache_dir() / "bench" / f"human_classes_{key}"
