@@ -360,7 +360,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def cmd_classes(args: argparse.Namespace) -> int:
     """Method C: build a class model from a shape prior, or recognise classes in images."""
     from .classes import priors
-    from .classes.recognizer import ClassRecognizer, ClassResult, check_silhouette
+    from .classes.recognizer import ClassRecognizer, ClassResult, check_silhouette, hypothesis_view
     from .classes.training import load_class_model, params_from, read_classes, train_class_model
     from .config import read_yaml
 
@@ -414,8 +414,8 @@ def cmd_classes(args: argparse.Namespace) -> int:
             out["flags"] = {**out["flags"], **contour.flags()}
             if prior is not None and result.best is not None:
                 Path(args.mesh_out).mkdir(parents=True, exist_ok=True)
-                motion, phase = ((result.fit.motion, result.fit.phase) if result.fit is not None
-                                 else model.poses[result.best[1]])
+                winner = result.fit.class_index if result.fit is not None else result.best[0]
+                motion, phase, _ = hypothesis_view(model, result.best, result.fit, result.fits, winner)
                 mesh = prior.mesh(result.shape, prior.pose(motion, phase))
                 target = Path(args.mesh_out) / f"{Path(path).stem}.ply"
                 mesh.export(target)

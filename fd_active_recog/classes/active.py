@@ -22,7 +22,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from .fitting import MeshSilhouettes, QuerySilhouette
-from .recognizer import ClassResult
+from .recognizer import ClassResult, hypothesis_view
 from .training import RENDER, RENDER_DISTANCE_RADII, ClassModel
 
 OFFSETS_DEG = tuple(range(30, 360, 30))  # azimuth turns the planner chooses from
@@ -65,16 +65,8 @@ def plan_second_view(model: ClassModel, prior, result: ClassResult, leading: int
     hyps = [(names.index(c["class"]), c["posterior"]) for c in result.classes[:leading]]
     if len(hyps) < 2 or result.best is None:
         return float(offsets[0])
-    fits = {f.class_index: f for f in result.fits}
-    views = []  # (class, motion, phase, first direction) of each hypothesis
-    for k, _ in hyps:
-        if k in fits:
-            views.append((k, fits[k].motion, fits[k].phase, fits[k].direction))
-        elif result.fit is not None:
-            views.append((k, result.fit.motion, result.fit.phase, result.fit.direction))
-        else:
-            motion, phase = model.poses[result.best[1]]
-            views.append((k, motion, phase, model.directions[result.best[2]]))
+    # (class, motion, phase, first direction) of each hypothesis
+    views = [(k, *hypothesis_view(model, result.best, result.fit, result.fits, k)) for k, _ in hyps]
     sil = silhouettes or MeshSilhouettes(prior, model.size, RENDER, RENDER_DISTANCE_RADII)
     pi = np.array([w for _, w in hyps], dtype=np.float64)
     pi = pi / pi.sum()

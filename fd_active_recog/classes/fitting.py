@@ -35,10 +35,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ConfigError
-from ..geometry.frames import look_at_rotation, make_transform
 from ..objects.silhouette_mesh import SilhouetteMesh
 from .chamfer import OrientedDistanceTransform, edge_orientations, oriented_chamfer, oriented_chamfer_to_edges
 from .features import align_silhouette
+from .training import view_transforms
 
 # The silhouette threshold of an aligned (area-averaged) silhouette, as the stored templates use it.
 ALIGNED_THRESHOLD = 0.5
@@ -64,6 +64,12 @@ class FitParams:
         lo, hi = self.elevation_limits_deg
         if not (-90 <= lo < hi <= 90) or self.elevation_step_deg <= 0 or self.max_classes < 1:
             raise ConfigError("class fit: elevation limits within [-90, 90], a positive step, max_classes >= 1")
+
+
+def unit_phase(phase: float) -> float:
+    """A phase of a cyclic motion in [0, 1) (phase 0 and 1 are one pose; (-1e-17) % 1.0 is 1.0)."""
+    p = float(phase) % 1.0
+    return 0.0 if p >= 1.0 else p
 
 
 def direction_of(azimuth: float, elevation: float) -> np.ndarray:
@@ -132,9 +138,7 @@ class MeshSilhouettes:
 
     def posed(self, shape: dict, motion: str, phase: float) -> SilhouetteMesh:
         """The body of a shape in a pose, ready for renders."""
-        phase = float(phase) % 1.0
-        if phase >= 1.0:  # (-1e-17) % 1.0 is 1.0: one pose, one key
-            phase = 0.0
+        phase = unit_phase(phase)
         key = (tuple(sorted(shape.items())), motion, round(phase, 9))
         hit = self._posed.get(key)
         if hit is None:
@@ -150,8 +154,7 @@ class MeshSilhouettes:
 
     def aligned(self, mesh: SilhouetteMesh, direction: np.ndarray) -> np.ndarray:
         """The aligned binary silhouette of a posed mesh seen from a direction (as `render_aligned`)."""
-        R = look_at_rotation(-np.asarray(direction, dtype=np.float64)[None])[0]
-        T = make_transform(R.T, [0.0, 0.0, self.distance_radii * mesh.radius])
+        T = view_transforms(direction, mesh.radius, self.distance_radii)[0]
         full = mesh.render(T, self.camera).full()
         if not full.any():
             return np.zeros((self.size, self.size), bool)
@@ -211,8 +214,7 @@ class ClassFitter:
             return query.cost(self.silhouettes.aligned(mesh, direction_of(x[1], x[2])))
 
         x, c, n = compass_search(cost, x0, steps, min_scale, axes)
-        phase = float(x[0] % 1.0)
-        return Fit(class_index, motion, 0.0 if phase >= 1.0 else phase, float(x[1]), float(x[2]), float(c), n)
+        return Fit(class_index, motion, unit_phase(x[0]), float(x[1]), float(x[2]), float(c), n)
 
     def fit_all(self, query: QuerySilhouette, start_class: int, motion: str, phase: float,
                 direction: np.ndarray, order: Sequence[int]) -> tuple[Fit, list[Fit]]:

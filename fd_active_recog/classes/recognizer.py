@@ -28,7 +28,15 @@ import numpy as np
 from ..errors import ConfigError, ImageError
 from .chamfer import chamfer_likelihood
 from .features import align_silhouette, features, integral_images
-from .fitting import ALIGNED_THRESHOLD, ClassFitter, Fit, FitParams, MeshSilhouettes, QuerySilhouette
+from .fitting import (
+    ALIGNED_THRESHOLD,
+    ClassFitter,
+    Fit,
+    FitParams,
+    MeshSilhouettes,
+    QuerySilhouette,
+    azimuth_elevation,
+)
 from .training import RENDER, RENDER_DISTANCE_RADII, ClassModel
 
 
@@ -73,6 +81,17 @@ def _candidates(p: np.ndarray, params: ClassRecognizerParams) -> np.ndarray:
     order = np.argsort(-p, kind="stable")[: params.max_candidates]
     keep = order[p[order] >= params.min_weight]
     return keep if len(keep) else order[:1]
+
+
+def hypothesis_view(model: ClassModel, best: tuple[int, int, int], fit: Fit | None, fits: list[Fit],
+                    class_index: int) -> tuple[str, float, np.ndarray]:
+    """(motion, phase, first camera direction) at which a class is hypothesised: its own fit, else the
+    winner's fit, else the best template combination's pose and camera."""
+    own = next((f for f in fits if f.class_index == class_index), fit)
+    if own is not None:
+        return own.motion, own.phase, own.direction
+    motion, phase = model.poses[best[1]]
+    return motion, phase, model.directions[best[2]]
 
 
 def check_silhouette(mask: np.ndarray) -> np.ndarray:
@@ -169,11 +188,9 @@ class ClassRecognizer:
         order = np.argsort(-posterior, kind="stable")
         classes = [{"class": self.gallery[i].name, "posterior": round(float(posterior[i]), 6)}
                    for i in order if posterior[i] > 0]
-        if fit is not None:
-            motion, phase, direction, shape_index = fit.motion, fit.phase, fit.direction, fit.class_index
-        else:
-            motion, phase = self.poses[best[1]]
-            direction, shape_index = self.model.directions[best[2]], best[0]
+        shape_index = fit.class_index if fit is not None else best[0]
+        motion, phase, direction = hypothesis_view(self.model, best, fit, fits, shape_index)
+        azimuth, elevation = azimuth_elevation(direction)
         timings = {"forests": round((t1 - t0) * 1e3, 3), "verification": round((t2 - t1) * 1e3, 3)}
         if fit is not None:
             timings["fit"] = round((t3 - t2) * 1e3, 3)
@@ -182,8 +199,8 @@ class ClassRecognizer:
             classes,
             dict(self.gallery[shape_index].shape),
             {"motion": motion, "phase": round(float(phase), 4)},
-            {"azimuth_deg": round(float(np.degrees(np.arctan2(direction[1], direction[0]))), 2),
-             "elevation_deg": round(float(np.degrees(np.arcsin(np.clip(direction[2], -1, 1)))), 2)},
+            {"azimuth_deg": round(float(np.degrees(azimuth)), 2),
+             "elevation_deg": round(float(np.degrees(elevation)), 2)},
             best,
             timings,
             int(len(cs) * len(ca) * len(cc)),

@@ -118,16 +118,21 @@ def camera_directions(count: int, seed: int) -> np.ndarray:
     return np.column_stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
 
 
+def view_transforms(directions: np.ndarray, radius: float,
+                    distance_radii: float = RENDER_DISTANCE_RADII) -> np.ndarray:
+    """T_cam_mesh (K, 4, 4) of the synthesis cameras: looking at the mesh's centre from each direction,
+    `distance_radii` bounding radii away."""
+    R_obj_cam = look_at_rotation(-np.atleast_2d(np.asarray(directions, dtype=np.float64)))
+    return np.stack([make_transform(R.T, [0.0, 0.0, distance_radii * radius]) for R in R_obj_cam])
+
+
 def render_aligned(vertices: np.ndarray, faces: np.ndarray, directions: np.ndarray, size: int) -> np.ndarray:
     """Aligned silhouettes (K, size, size) uint8 0..255 of a mesh (centred) seen from each direction."""
-    R_obj_cam = look_at_rotation(-directions)
     out = np.zeros((len(directions), size, size), np.uint8)
-    distance = RENDER_DISTANCE_RADII * float(np.linalg.norm(vertices, axis=1).max())
     # For many directions the mesh is prepared once for the compiled renderer (the same pixels,
     # 0.3 ms a view for the 27k-face body against 3.4 ms, after 20 ms of preparation).
     prepared = SilhouetteMesh.of(vertices, faces, closed=True, weld=False) if len(directions) >= 8 else None
-    for k, R in enumerate(R_obj_cam):
-        T = make_transform(R.T, [0.0, 0.0, distance])
+    for k, T in enumerate(view_transforms(directions, float(np.linalg.norm(vertices, axis=1).max()))):
         mask = (prepared.render(T, RENDER).full() if prepared is not None
                 else render_model_silhouette(vertices, faces, T, RENDER, closed=True))
         if mask.any():

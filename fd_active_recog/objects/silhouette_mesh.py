@@ -96,9 +96,7 @@ class SilhouetteMesh:
         edges = MeshEdges.of(welded)
         incidences = np.bincount(edges.of_side.ravel(), minlength=len(edges.vertices))
         net = np.bincount(edges.of_side.ravel(), edges.sense.ravel(), minlength=len(edges.vertices))
-        A, B, C = (unique[welded[:, k]] for k in range(3))
-        normals = np.cross(B - A, C - A)
-        offsets = np.einsum("ij,ij->i", normals, A)
+        normals, offsets = face_planes(np.ascontiguousarray(unique), np.ascontiguousarray(welded, dtype=np.int64))
         if closed is None:
             volume = offsets.sum() / 6.0  # sum of det(A, B, C) / 6 over the faces
             closed = bool(len(welded) and (incidences == 2).all() and (net == 0).all() and volume > 0)
