@@ -84,6 +84,9 @@ class Hypothesis:
     # Per-view (centre, unit viewing ray): a view fixes the centre across its ray far better than
     # along it, where only the silhouette's scale speaks.
     centre_estimates: list[tuple[np.ndarray, np.ndarray | None]] = field(default_factory=list)
+    # What else a cue's candidate fixed besides the rigid pose (the class cue: the body's pose
+    # latent, motion and phase); the cue that made it reads it, the tracker carries it.
+    latent: dict | None = None
 
     def fuse(self, R: np.ndarray) -> None:
         """Add one view's rotation estimate; the rotation becomes the mean over all estimates."""
@@ -124,6 +127,7 @@ class Hypothesis:
             "born": self.born,
             "members": self.members,
             "centre_world": self.centre_world.tolist(),
+            **({"latent": self.latent} if self.latent is not None else {}),
         }
 
 

@@ -99,7 +99,8 @@ class HypothesisTracker:
             R, centre = T_world_centred[:3, :3], T_world_centred[:3, 3]
             ray = centre - T_world_cam[:3, 3]
             out.append(Hypothesis(c.object_index, c.object, R, centre, born=born,
-                                  centre_estimates=[(centre, ray / np.linalg.norm(ray))]))
+                                  centre_estimates=[(centre, ray / np.linalg.norm(ray))],
+                                  latent=getattr(c, "latent", None)))
         return out
 
     def add_view(self, T_world_cam: np.ndarray, evidence: list[Any], candidates: Sequence[PoseCandidate]) -> None:
