@@ -129,6 +129,74 @@ def active(model, rec, count: int, seed: int) -> None:
     print(f"- planning the second view: median {np.median(plan_ms):.0f} ms")
 
 
+def episode(engine, body, centre: np.ndarray, direction: np.ndarray,
+            camera) -> tuple[str | None, str | None, int, list]:
+    """One engine episode on a body in the world (first camera at `direction`): the answer after the
+    first view, the final answer, the views taken and the planning times (ms)."""
+    from fd_active_recog.active.nbv import camera_pose
+
+    engine.reset()
+    T = camera_pose(centre, direction, engine.params.reachability.distance)
+    first = None
+    while T is not None:
+        mask = body.render(np.linalg.inv(T), camera).full()
+        engine.observe(np.where(mask, 40, 220).astype(np.uint8), camera, T)
+        if first is None:
+            first = engine.result().object
+        T = engine.next_view()
+    # The views chosen by the planner's energy, not to confirm a settled answer (min_views).
+    plans = [s.timings_ms["planning"] for s in engine.steps if s.plan is not None and not s.plan.confirming]
+    return first, engine.result().object, len(engine.steps), plans
+
+
+def engine_episodes(model, rec, count: int, seed: int) -> None:
+    """Method C as the engine's class cue, on the active comparison's scenes rendered at 640x480 and
+    segmented: the engine's next best view against its random planner, for exactly two views and
+    for free episodes (stop rules on, at most four views)."""
+    from fd_active_recog.active.engine import Engine, EpisodeParams
+    from fd_active_recog.active.nbv import Reachability
+    from fd_active_recog.classes.cue import ClassCue
+    from fd_active_recog.geometry.camera import intrinsics_for_fov
+    from fd_active_recog.objects.silhouette_mesh import SilhouetteMesh
+
+    names = [c.name for c in model.classes]
+    camera = intrinsics_for_fov(640, 480, 60.0)
+    # The training cameras' elevations, 4 m away (the body fills some 240 of the 480 rows).
+    reach = Reachability(elevation_min_deg=-15.0, elevation_max_deg=35.0, distance=4.0)
+    # Two views always: a first view that settles the class is confirmed from a second (min_views).
+    two = EpisodeParams(max_views=2, min_views=2, reachability=reach)
+    free = EpisodeParams(max_views=4, min_views=1, reachability=reach)
+    cue = ClassCue(rec)
+    runs = {"two views, next best view": (two, "nbv", 0), "two views, random second view (seed 1)": (two, "random", 1),
+            "two views, random second view (seed 2)": (two, "random", 2),
+            "free episode, next best view": (free, "nbv", 0), "free episode, random views": (free, "random", 1)}
+    engines = {k: Engine(cue.catalogue(), [cue], p, planner=kind, seed=sd) for k, (p, kind, sd) in runs.items()}
+    hits = {k: 0 for k in ["one view", *runs]}
+    views = {k: [] for k in runs}
+    plan_ms = []
+    for s, _, mesh, d in queries(model, count, seed + 2, with_scene=True):
+        v = np.asarray(mesh.vertices)
+        body = SilhouetteMesh.of(v, np.asarray(mesh.faces), closed=True, weld=False)
+        centre = (v.min(axis=0) + v.max(axis=0)) / 2.0
+        for k, engine in engines.items():
+            first, final, n, plans = episode(engine, body, centre, d, camera)
+            if k == "two views, next best view":
+                hits["one view"] += first == names[s]
+                plan_ms += plans
+            hits[k] += final == names[s]
+            views[k].append(n)
+    print(f"\n## Method C as the engine's class cue: {count} scenes (those of the active comparison), 640x480 "
+          "images segmented, second views anywhere the arm reaches (elevation -15..35 degrees)")
+    print("| episode | top-1 % | mean views |")
+    print("|---|---|---|")
+    for k, h in hits.items():
+        print(f"| {k} | {100 * h / count:.1f} | {np.mean(views[k]) if k in views else 1.0:.2f} |")
+    print(f"- two views, next best view: the second view planned by its energy in {len(plan_ms)} scenes (in the "
+          "others the first view settled the class and was confirmed from 60 degrees away)"
+          + (f"; planning median {np.median(plan_ms):.0f} ms, p95 {np.percentile(plan_ms, 95):.0f} ms"
+             if plan_ms else ""))
+
+
 def gallery_silhouettes(model) -> list[np.ndarray]:
     """One canonical silhouette per class: the rest pose seen from the front."""
     fam = human_family()
@@ -145,6 +213,7 @@ def main() -> None:
     ap.add_argument("--queries", type=int, default=120)
     ap.add_argument("--seed", type=int, default=5)
     ap.add_argument("--active", type=int, default=60, help="scenes of the active (two-view) comparison; 0: none")
+    ap.add_argument("--engine", type=int, default=60, help="scenes of the engine's class-cue episodes; 0: none")
     for name in ("poses", "cameras", "perturbations", "features", "trees", "depth"):
         ap.add_argument(f"--{name}", type=int)
     args = ap.parse_args()
@@ -217,6 +286,8 @@ def main() -> None:
         print(f"| {name} | {100 * np.mean(pred == truth):.1f} | {np.median(ms):.1f} | {np.percentile(ms, 95):.1f} |")
     if args.active:
         active(model, rec, args.active, args.seed)
+    if args.engine:
+        engine_episodes(model, rec, args.engine, args.seed)
 
 
 if __name__ == "__main__":

@@ -360,7 +360,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def cmd_classes(args: argparse.Namespace) -> int:
     """Method C: build a class model from a shape prior, or recognise classes in images."""
     from .classes import priors
-    from .classes.recognizer import ClassRecognizer, ClassResult, check_silhouette, hypothesis_view
+    from .classes.recognizer import ClassRecognizer, ClassResult, hypothesis_view
     from .classes.training import load_class_model, params_from, read_classes, train_class_model
     from .config import read_yaml
 
@@ -393,7 +393,7 @@ def cmd_classes(args: argparse.Namespace) -> int:
     recognizer = ClassRecognizer(model, ClassRecognizerParams(fit=FitParams(enabled=not args.no_fit)))
     prior = priors.family(model.manifest["prior"]) if args.mesh_out else None
     failures = 0
-    from .silhouette.contour import extract_contour
+    from .classes.cue import image_silhouette
 
     for path in args.images:
         t0 = time.perf_counter()
@@ -402,16 +402,12 @@ def cmd_classes(args: argparse.Namespace) -> int:
             mismatch = camera.size_mismatch(image.shape)
             if mismatch:
                 raise ImageError(mismatch)
-            contour = extract_contour(image)
-            if not contour.usable:
+            mask, flags = image_silhouette(image)
+            if mask is None:
                 raise ImageError("no object found in the image")
-            mask = np.zeros(image.shape[:2], np.uint8)
-            cv2.fillPoly(mask, [np.round(contour.polygon).astype(np.int32)], 1)
-            if contour.touches_border:
-                check_silhouette(mask)  # raises: a border-cut silhouette cannot be classified
-            result = recognizer.recognize_mask(mask)
+            result = recognizer.recognize_mask(mask)  # raises for a border-cut silhouette
             out = result.to_json()
-            out["flags"] = {**out["flags"], **contour.flags()}
+            out["flags"] = {**out["flags"], **flags}
             if prior is not None and result.best is not None:
                 Path(args.mesh_out).mkdir(parents=True, exist_ok=True)
                 winner = result.fit.class_index if result.fit is not None else result.best[0]

@@ -69,6 +69,9 @@ class ClassResult:
     fit: Fit | None = None  # the winning class's fitted pose and camera (None without the fit)
     fits: list[Fit] = field(default_factory=list)  # every fitted class's fit
     fit_error: str | None = None  # why the fit was skipped (the prior's assets missing): grid-only answer
+    # For later views (the engine's class cue): the aligned query and the shape forest's P_S.
+    query: QuerySilhouette | None = field(default=None, repr=False)
+    shape_probabilities: np.ndarray | None = field(default=None, repr=False)
 
     def to_json(self) -> dict:
         """JSON-ready mapping (one line of `classes recognize`)."""
@@ -207,6 +210,8 @@ class ClassRecognizer:
             fit=fit,
             fits=fits,
             fit_error=fit_error,
+            query=query,
+            shape_probabilities=P_S,
         )
 
     def _fitted_scores(self, query: QuerySilhouette, P_S: np.ndarray,

@@ -380,3 +380,29 @@ def extract_contour(
     """Filter, segment, take the object's outer contour and resample it (step A.2.1)."""
     mask, roi = segment_roi(image, params)
     return contour_from_mask(mask, n, params.min_area_px, params.border_margin_px, roi)
+
+
+def half_contrast_region(image: np.ndarray, contour: ContourResult,
+                         params: SegmentationParams = SegmentationParams()) -> np.ndarray | None:
+    """The object's region with its outline at half the object's contrast: the region's interior, and
+    the pixels near its edge (two inside, one outside) whose unblurred score exceeds half the
+    region's median score.
+
+    The segmentation's mask is made for finding the object: its blur and an edge threshold that
+    Otsu puts low on a two-level image widen it by about a pixel all round. A cue that compares
+    the silhouette's shape pixel by pixel with renders (method C) needs the edge where the
+    image's contrast is halved, as a rendered silhouette's area-averaged edge is.
+    """
+    region = contour.region
+    if region is None or not region.any():
+        return None
+    img = validate_image(image)
+    score = _score_function(_border(img)[0], params)(img)
+    level = float(np.median(score[region]))
+    r = region.astype(np.uint8)
+    # Only a band of two pixels inside and one outside the region's edge is decided again (the
+    # blur and the low edge threshold widen it by one or two): a shaded patch inside stays object.
+    inner = cv2.erode(r, _disc(2)) != 0
+    band = (cv2.dilate(r, np.ones((3, 3), np.uint8)) != 0) & ~inner
+    mask = inner | (band & (score > 0.5 * level))
+    return mask if mask.any() else region

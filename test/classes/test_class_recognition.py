@@ -13,10 +13,11 @@ try:
 except Exception:  # noqa: BLE001 - the assets are an install-time download
     pytest.skip("the MakeHuman assets (anny wheel) are not installed", allow_module_level=True)
 
+from class_gallery import GALLERY, SMALL  # noqa: E402
+
 from fd_active_recog.classes.priors import human_family  # noqa: E402
 from fd_active_recog.classes.recognizer import ClassRecognizer  # noqa: E402
 from fd_active_recog.classes.training import (  # noqa: E402
-    ClassTrainingParams,
     GalleryClass,
     load_class_model,
     render_aligned,
@@ -25,30 +26,16 @@ from fd_active_recog.classes.training import (  # noqa: E402
 from fd_active_recog.cli import main  # noqa: E402
 from fd_active_recog.errors import ConfigError, ImageError  # noqa: E402
 
-SMALL = ClassTrainingParams(poses=6, cameras=8, perturbations=8, features=400, trees=6, depth=14)
-GALLERY = {"thin_tall": {"weight": 0.05, "height": 0.95}, "heavy_short": {"weight": 0.98, "height": 0.1},
-           "child": {"age": 0.1}}
 
-
-@pytest.fixture(scope="module")
-def model_dir(tmp_path_factory):
-    fam = human_family()
-    gallery = [GalleryClass(n, fam.validate(s)) for n, s in GALLERY.items()]
-    model = train_class_model("human", human_family, gallery, SMALL, workers=2, progress=False)
-    d = tmp_path_factory.mktemp("classes") / "model"
-    model.save(d)
-    return d
-
-
-def test_a_saved_model_reads_back_whole(model_dir):
-    m = load_class_model(model_dir)
+def test_a_saved_model_reads_back_whole(class_model_dir):
+    m = load_class_model(class_model_dir)
     assert [c.name for c in m.classes] == list(GALLERY)
     assert m.templates.shape == (3, 6, 8, 64, 64)
     assert m.forest_shape.n_classes == 3 and m.forest_pose.n_classes == 6 and m.forest_camera.n_classes == 8
 
 
-def test_unseen_poses_and_cameras_are_classified(model_dir):
-    m = load_class_model(model_dir)
+def test_unseen_poses_and_cameras_are_classified(class_model_dir):
+    m = load_class_model(class_model_dir)
     rec = ClassRecognizer(m)
     fam = human_family()
     rng = np.random.default_rng(7)
@@ -73,11 +60,11 @@ def test_unseen_poses_and_cameras_are_classified(model_dir):
     assert right >= 9  # three well separated phenotypes
 
 
-def test_without_the_fit_the_templates_decide(model_dir):
+def test_without_the_fit_the_templates_decide(class_model_dir):
     from fd_active_recog.classes.fitting import FitParams
     from fd_active_recog.classes.recognizer import ClassRecognizerParams
 
-    m = load_class_model(model_dir)
+    m = load_class_model(class_model_dir)
     fam = human_family()
     mesh = fam.mesh(fam.validate(GALLERY["heavy_short"]), fam.pose("walk", 0.55))
     mask = np.pad(render_aligned(np.asarray(mesh.vertices), np.asarray(mesh.faces),
@@ -90,8 +77,8 @@ def test_without_the_fit_the_templates_decide(model_dir):
     assert fitted.best == plain.best and fitted.fit is not None and fitted.combinations == plain.combinations
 
 
-def test_bad_silhouettes_and_model_files_are_clear_errors(model_dir, tmp_path):
-    rec = ClassRecognizer(load_class_model(model_dir))
+def test_bad_silhouettes_and_model_files_are_clear_errors(class_model_dir, tmp_path):
+    rec = ClassRecognizer(load_class_model(class_model_dir))
     with pytest.raises(ImageError, match="empty"):
         rec.recognize_mask(np.zeros((50, 50), bool))
     cut = np.zeros((50, 50), bool)
@@ -117,7 +104,7 @@ def test_the_classes_yaml_is_checked(tmp_path, capsys):
     assert not (tmp_path / "m").exists()
 
 
-def test_classes_recognize_prints_one_line_per_image(model_dir, tmp_path, capsys):
+def test_classes_recognize_prints_one_line_per_image(class_model_dir, tmp_path, capsys):
     import cv2
 
     from fd_active_recog.geometry.camera import intrinsics_for_fov
@@ -133,7 +120,7 @@ def test_classes_recognize_prints_one_line_per_image(model_dir, tmp_path, capsys
     blank = np.full((200, 200, 3), 40, np.uint8)
     cv2.imwrite(str(tmp_path / "empty.png"), blank)
     capsys.readouterr()
-    rc = main(["classes", "recognize", "--model", str(model_dir), "--camera-info", str(tmp_path / "cam.yaml"),
+    rc = main(["classes", "recognize", "--model", str(class_model_dir), "--camera-info", str(tmp_path / "cam.yaml"),
                "--mesh-out", str(tmp_path / "meshes"), str(tmp_path / "q.png"), str(tmp_path / "empty.png")])
     lines = [json.loads(s) for s in capsys.readouterr().out.splitlines()]
     assert rc == 1 and len(lines) == 2  # the empty image is a failure line, the other an answer
@@ -168,10 +155,10 @@ def test_the_lamp_family_trains_and_recognises_too(tmp_path):
     assert right >= 7
 
 
-def test_a_second_view_is_planned_among_the_turns_and_the_views_fuse(model_dir):
+def test_a_second_view_is_planned_among_the_turns_and_the_views_fuse(class_model_dir):
     from fd_active_recog.classes.active import OFFSETS_DEG, fuse, plan_second_view, turned
 
-    m = load_class_model(model_dir)
+    m = load_class_model(class_model_dir)
     rec = ClassRecognizer(m)
     fam = human_family()
     mesh = fam.mesh(fam.validate(GALLERY["child"]), fam.pose("walk", 0.4))
@@ -199,13 +186,13 @@ def test_a_second_view_is_planned_among_the_turns_and_the_views_fuse(model_dir):
     assert twice[0]["class"] == first.classes[0]["class"] and twice[0]["posterior"] >= first.classes[0]["posterior"]
 
 
-def test_without_the_prior_the_answer_comes_from_the_grid_and_says_so(model_dir, monkeypatch, tmp_path, capsys):
+def test_without_the_prior_the_answer_comes_from_the_grid_and_says_so(class_model_dir, monkeypatch, tmp_path, capsys):
     import cv2
 
     from fd_active_recog.classes import priors
     from fd_active_recog.geometry.camera import intrinsics_for_fov
 
-    m = load_class_model(model_dir)
+    m = load_class_model(class_model_dir)
     fam = human_family()
     mesh = fam.mesh(fam.validate(GALLERY["child"]), fam.pose("walk", 0.3))
     aligned = render_aligned(np.asarray(mesh.vertices), np.asarray(mesh.faces), np.array([[0.0, -1.0, 0.1]]), 160)[0]
@@ -225,7 +212,7 @@ def test_without_the_prior_the_answer_comes_from_the_grid_and_says_so(model_dir,
     img[20:180, 20:180][aligned >= 128] = (220, 200, 170)
     cv2.imwrite(str(tmp_path / "q.png"), img)
     capsys.readouterr()
-    assert main(["classes", "recognize", "--model", str(model_dir), "--camera-info", str(tmp_path / "cam.yaml"),
+    assert main(["classes", "recognize", "--model", str(class_model_dir), "--camera-info", str(tmp_path / "cam.yaml"),
                  "--no-fit", str(tmp_path / "q.png")]) == 0
     line = json.loads(capsys.readouterr().out)
     assert line["fit_error"] is None and "fit" not in line["timings_ms"] and line["classes"]

@@ -1,0 +1,267 @@
+"""Method C as a cue of the engine: class hypotheses (a gallery class, its pose latent and its body's
+pose in the world), scored on every view by the oriented chamfer cost of the silhouette each
+predicts, and told apart by the next best view like object hypotheses.
+
+A view's proposal is the class recognizer's answer (forests, then each class's mesh fitted in
+phase and camera, `recognizer.py`). Each fitted class becomes a candidate: the fit's camera
+direction d (body frame) says how the body is turned towards the camera, and the silhouette's
+size and place in the image say where the body is:
+
+- the body's centre lies on the ray through the silhouette's bounding-box centre, at the view's
+  known distance or, failing that, at f * extent / pixels, the extent being the posed mesh's
+  height and width seen from d;
+- the fit's render camera looks at the body from d with the body's z as image up; the same
+  camera, turned to look at that centre from the view's optical centre with the view's image up,
+  fixes the body's orientation: R_cam_body = R_cam_view R_body_view^T, each R_x_view the look-at
+  rotation in frame x. Like the paper's and the training's cameras, the view is taken upright:
+  the body's up is the image's up.
+
+A hypothesis' cost on a view is its negative log likelihood in the recognizer's units:
+-log P_S(class) of that view's shape forest plus the chamfer cost of the silhouette the class's
+mesh, posed by the hypothesis' latent, shows from that view's camera direction in the body's
+frame, over 2 sigma_fit^2, less the view's best fitted cost (a constant per view, so that the
+tracker's per-view cap bounds the excess misfit only). On the view that proposed it, a
+hypothesis' cost is therefore the recognizer's own -log posterior up to that constant. The pair
+energy of a direction is the symmetric chamfer cost between the two hypotheses' predicted
+silhouettes there, in the same units, less a dead zone that renders two degrees apart already
+show.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..active.cue import Cue, Hypothesis, Proposal, View
+from ..errors import FdError, ImageError
+from ..geometry.camera import CameraIntrinsics
+from ..geometry.frames import look_at_rotation, make_transform
+from ..geometry.viewsphere import ViewSphere, view_sphere_for_count
+from .chamfer import OrientedDistanceTransform, edge_orientations, oriented_chamfer
+from .features import align_silhouette
+from .fitting import ALIGNED_THRESHOLD, MeshSilhouettes, QuerySilhouette
+from .recognizer import ClassRecognizer, hypothesis_view
+from .training import RENDER, RENDER_DISTANCE_RADII
+
+# A shape forest's probability below this counts as this (a class it never saw in this view's
+# leaves is unlikely, not impossible): at most -log(1e-3) = 6.9 units of cost from P_S.
+MIN_SHAPE_PROBABILITY = 1e-3
+# The chamfer cost between renders of one body 2 degrees of azimuth apart (64-pixel aligned
+# silhouettes, 20 random bodies, poses and cameras): median 0.033, 10th percentile 0.018.
+# Predictions closer than that 10th percentile are not told apart.
+ENERGY_DEAD_ZONE = 0.018
+# Posed bodies kept for scoring and planning (some 1.2 MB each for the human prior).
+MAX_POSED_BODIES = 48
+
+
+@dataclass
+class ClassCandidate:
+    """A gallery class at a pose in the camera, with the pose latent of its body (a PoseCandidate)."""
+
+    object_index: int
+    object: str
+    T_cam_obj: np.ndarray  # the body's centred frame in the camera
+    latent: dict  # motion, phase
+
+
+@dataclass
+class ClassEvidence:
+    """One view as the class cue scores it: the aligned query, its shape-forest P_S, the camera."""
+
+    query: QuerySilhouette
+    shape_probabilities: np.ndarray  # (classes,)
+    T_world_cam: np.ndarray
+    floor: float  # the view's best fitted chamfer cost
+
+
+@dataclass
+class ClassCatalogue:
+    """The gallery as the engine's catalogue: classes for objects, body frames centred (a Catalogue)."""
+
+    names: list[str]
+    sphere: ViewSphere = field(default_factory=lambda: view_sphere_for_count(80))
+
+    @property
+    def object_names(self) -> list[str]:
+        """Class names in label order."""
+        return list(self.names)
+
+    @property
+    def centres(self) -> np.ndarray:
+        """The body frames are centred on the bounding box (`origin="centre"`)."""
+        return np.zeros((len(self.names), 3))
+
+
+def image_silhouette(image: np.ndarray) -> tuple[np.ndarray | None, dict[str, bool]]:
+    """The object's pixels in an image (the silhouette cue's segmentation finds the object, its outline
+    is put at half contrast), None when the image shows no usable object, and the segmentation's flags."""
+    from ..silhouette.contour import extract_contour, half_contrast_region
+
+    contour = extract_contour(image)
+    mask = half_contrast_region(image, contour) if contour.usable else None
+    # Not the filled contour: a silhouette a pixel wider all round than the object classified 5 of
+    # 12 rendered bodies against 10 of 12 for the exact one (half_contrast_region gives the edge).
+    return (None if mask is None else mask.astype(np.uint8)), contour.flags()
+
+
+def body_in_camera(mask: np.ndarray, camera: CameraIntrinsics, vertices: np.ndarray, direction: np.ndarray,
+                   distance: float | None = None) -> np.ndarray:
+    """T_cam_body of a body (centred vertices) that the fit sees from `direction`, placed on the ray
+    through the silhouette's box centre at `distance` or at the depth its extent in pixels gives."""
+    ys, xs = np.nonzero(mask)
+    x0, x1, y0, y1 = xs.min(), xs.max() + 1, ys.min(), ys.max() + 1
+    ray = np.append(camera.normalize(np.array([[(x0 + x1) / 2.0, (y0 + y1) / 2.0]]))[0], 1.0)
+    R_body_view = look_at_rotation(-np.asarray(direction, float))
+    if distance is None:
+        # Weak perspective: the box is the mesh's extent across the view's axes over the depth.
+        width = np.ptp(vertices @ R_body_view[:, 0])
+        height = np.ptp(vertices @ R_body_view[:, 1])
+        depth = (camera.fx * width + camera.fy * height) / float((x1 - x0) + (y1 - y0))
+        centre = ray * depth
+    else:
+        centre = ray / np.linalg.norm(ray) * float(distance)
+    # The upright camera looking at the centre from the view's optical centre, in the view's frame.
+    # It differs from the view's own frame by the small turn towards an off-axis body.
+    R_cam_view = look_at_rotation(centre, up=np.array([0.0, -1.0, 0.0]))
+    return make_transform(R_cam_view @ R_body_view.T, centre)
+
+
+class ClassCue(Cue):
+    """Method C as a cue: proposals from the class recognizer, chamfer costs of predicted silhouettes."""
+
+    name = "class"
+
+    def __init__(self, recognizer: ClassRecognizer, sigma: float | None = None, family=None) -> None:
+        """`sigma`: the chamfer cost of one unit (the recognizer's fit_sigma by default)."""
+        self.recognizer = recognizer
+        self.model = recognizer.model
+        self.names = [c.name for c in self.model.classes]
+        self.shapes = [dict(c.shape) for c in self.model.classes]
+        self.sigma = float(sigma if sigma is not None else recognizer.params.fit_sigma)
+        self._family = family
+        self._silhouettes: MeshSilhouettes | None = None
+        self._predicted: dict[tuple, tuple[np.ndarray, np.ndarray, OrientedDistanceTransform | None]] = {}
+
+    def catalogue(self) -> ClassCatalogue:
+        """The engine's catalogue of this cue's gallery."""
+        return ClassCatalogue(self.names)
+
+    @property
+    def silhouettes(self) -> MeshSilhouettes:
+        """Posed bodies and their aligned renders (the recognizer's prior; loaded on first use)."""
+        if self._silhouettes is None:
+            from . import priors
+
+            family = self._family or priors.family(self.model.manifest["prior"])
+            self._silhouettes = MeshSilhouettes(family, self.model.size, RENDER, RENDER_DISTANCE_RADII)
+        return self._silhouettes
+
+    # -- proposals ----------------------------------------------------------------------------
+    def propose(self, view: View) -> Proposal:
+        """The recognizer's classes of the view's silhouette as candidates; the aligned query as evidence."""
+        mask, flags = (np.asarray(view.mask) != 0, {}) if view.mask is not None else image_silhouette(view.image)
+        try:
+            if mask is None:
+                raise ImageError("no object in the image")
+            result = self.recognizer.recognize_mask(mask)  # raises for an empty or border-cut silhouette
+        except ImageError:
+            # The view is no evidence, and its flags say why.
+            empty = mask is None or not mask.any()
+            return Proposal([], None, {**flags, "no_object": empty, "touches_border": not empty}, None)
+        m = np.asarray(mask) != 0
+        floor = min((f.cost for f in result.fits), default=0.0)
+        query = result.query or QuerySilhouette(align_silhouette(m, self.model.size) >= ALIGNED_THRESHOLD)
+        evidence = ClassEvidence(query, result.shape_probabilities, np.asarray(view.T_world_cam, float), floor)
+        candidates = []
+        if result.best is not None:
+            for c in result.classes:
+                k = self.names.index(c["class"])
+                motion, phase, direction = hypothesis_view(self.model, result.best, result.fit, result.fits, k)
+                body = self.silhouettes.posed(self.shapes[k], motion, phase)
+                T = body_in_camera(m, view.camera, body.vertices, direction, view.distance)
+                candidates.append(ClassCandidate(k, c["class"], T, {"motion": motion, "phase": float(phase)}))
+            self._trim()
+        return Proposal(candidates, evidence, {**flags, **result.flags}, m.astype(np.uint8))
+
+    # -- scoring ------------------------------------------------------------------------------
+    def _body_direction(self, h: Hypothesis, direction_world: np.ndarray) -> np.ndarray:
+        d = h.R_world_obj.T @ np.asarray(direction_world, float)
+        return d / np.linalg.norm(d)
+
+    def _latent(self, h: Hypothesis) -> tuple[str, float]:
+        if not h.latent:
+            raise FdError(f"class hypothesis {h.object!r} has no pose latent (not made by the class cue)")
+        return str(h.latent["motion"]), float(h.latent["phase"])
+
+    def predicted(self, h: Hypothesis, direction_world: np.ndarray, with_odt: bool = False):
+        """(aligned silhouette, edge points and angles, ODT or None) hypothesis h predicts from a
+        world direction (object centre towards camera); cached per body and direction."""
+        motion, phase = self._latent(h)
+        d = self._body_direction(h, direction_world)
+        key = (h.object_index, motion, round(phase, 9), *np.round(d, 6))
+        hit = self._predicted.get(key)
+        if hit is None or (with_odt and hit[2] is None):
+            if hit is None:
+                body = self.silhouettes.posed(self.shapes[h.object_index], motion, phase)
+                s = self.silhouettes.aligned(body, d)
+                edges = edge_orientations(s) if s.any() else None
+            else:
+                s, edges = hit[0], hit[1]
+            odt = OrientedDistanceTransform.of(s) if with_odt and s.any() else None
+            hit = (s, edges, odt)
+            self._predicted[key] = hit
+        return hit
+
+    def _trim(self) -> None:
+        # Both caches grow with the episode's hypotheses and directions; bounded, refilled on demand.
+        if len(self.silhouettes._posed) > MAX_POSED_BODIES:
+            self.silhouettes.clear()
+        if len(self._predicted) > 4096:
+            self._predicted.clear()
+
+    def score(self, hypotheses: Sequence[Hypothesis], evidence: ClassEvidence) -> np.ndarray:
+        """-log P_S + (OCM(predicted, query) - floor)^+ / (2 sigma^2) for each hypothesis."""
+        cam = evidence.T_world_cam[:3, 3]
+        out = np.empty(len(hypotheses))
+        for i, h in enumerate(hypotheses):
+            u = cam - h.centre_world
+            s, _, _ = self.predicted(h, u / np.linalg.norm(u))
+            ocm = evidence.query.cost(s) if s.any() else 1.0
+            p = max(float(evidence.shape_probabilities[h.object_index]), MIN_SHAPE_PROBABILITY)
+            out[i] = -np.log(p) + max(ocm - evidence.floor, 0.0) / (2.0 * self.sigma**2)
+        self._trim()
+        return out
+
+    def pair_energy(self, hypotheses: Sequence[Hypothesis], directions_world: np.ndarray) -> np.ndarray:
+        """(symmetric OCM between the two predictions - dead zone)^+ / (2 sigma^2): (H, H, V)."""
+        H, V = len(hypotheses), len(directions_world)
+        E = np.zeros((H, H, V), np.float32)
+        for v, direction in enumerate(np.asarray(directions_world, float)):
+            pred = [self.predicted(h, direction, with_odt=True) for h in hypotheses]
+            for i in range(H):
+                for j in range(i + 1, H):
+                    (_, ei, oi), (_, ej, oj) = pred[i], pred[j]
+                    if oi is None or oj is None:
+                        ocm = 0.0 if (oi is None and oj is None) else 1.0
+                    else:
+                        ocm = 0.5 * (float(oriented_chamfer(*ej, oi)) + float(oriented_chamfer(*ei, oj)))
+                    E[i, j, v] = E[j, i, v] = max(ocm - ENERGY_DEAD_ZONE, 0.0) / (2.0 * self.sigma**2)
+        self._trim()
+        return E
+
+
+def class_posterior(hypotheses: Sequence[Hypothesis]) -> list[dict]:
+    """The classes ranked by exp(-cost) of each class's best hypothesis, normalised (`class`, `posterior`)."""
+    best: dict[str, float] = {}
+    for h in hypotheses:
+        best[h.object] = min(best.get(h.object, np.inf), h.cost)
+    if not best:
+        return []
+    names = list(best)
+    cost = np.array([best[n] for n in names])
+    p = np.exp(-(cost - cost.min()))
+    p /= p.sum()
+    order = np.argsort(-p, kind="stable")
+    return [{"class": names[i], "posterior": round(float(p[i]), 6)} for i in order]
