@@ -33,5 +33,6 @@
     reliable: false           # reliable sensor subscriptions (lossless from `bag play`; only reliable publishers match)
     use_depth: true           # camera/depth/image_raw (registered: the image's size and stamp), when the database has depth
     depth_timeout: 0.5        # s to wait for a view's depth image before going on without it
-    class_model: ""           # model folder from fd-active-recog classes build: ~/recognize also answers the class
+    class_model: ""           # model folder from fd-active-recog classes build: ~/recognize also answers the class;
+                              # with database "", each episode is over class hypotheses (the class cue alone)
     class_fit: true           # fit each class's mesh in pose and camera (~0.5 s a class query); false: grid templates only

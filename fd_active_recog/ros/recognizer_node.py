@@ -147,12 +147,18 @@ PARAMETERS = {
                                          "and stamp) and use it when the database holds depth signatures",
                        read_only=True),
     "class_model": Param("", description="model folder from fd-active-recog classes build: ~/recognize also "
-                                         "answers the class of the last view's silhouette"),
+                                         "answers the class of the last view's silhouette; without a database, "
+                                         "each episode is over class hypotheses (the class cue alone)"),
     "class_fit": Param(True, description="fit each class's mesh in pose and camera (about 0.5 s a class query); "
                                          "false: verify at the training grid's templates only (about 30 ms)"),
     "depth_timeout": Param(0.5, non_negative, ">= 0 (seconds)",
                            "s to wait for the depth image of a view's image before going on without it"),
 }
+
+
+def _mtime(path: str) -> float | None:
+    p = Path(path)
+    return p.stat().st_mtime if p.exists() else None
 
 
 class RecognizerNode(Node):
@@ -226,7 +232,7 @@ class RecognizerNode(Node):
         # Load the database now, so the first trigger does not spend seconds on it while frames
         # go by; a bad or missing database is reported here and again on every trigger.
         try:
-            if self._param("database"):
+            if self._param("database") or self._param("class_model"):
                 self._get_engine()
         except (FdError, OSError, ValueError) as exc:
             self.get_logger().error(f"not ready for an episode: {exc}")
@@ -416,16 +422,18 @@ class RecognizerNode(Node):
     # -- episode ----------------------------------------------------------------------------
     def _get_engine(self) -> Engine:
         path = str(self._param("database"))
-        if not path:
-            raise EpisodeError("parameter 'database' is not set")
+        class_path = str(self._param("class_model"))
+        if not path and not class_path:
+            raise EpisodeError("parameter 'database' is not set (nor 'class_model', for class episodes)")
         params_file = str(self._param("params_file")) or None
         planner = str(self._param("planner"))
-        p = Path(path)
         max_views = self._param("max_views")
         reach = {name: float(v) for name in REACHABILITY_PARAMETERS
                  if (v := self._param(f"reachability.{name}")) is not None}
-        key = (path, p.stat().st_mtime if p.exists() else None, params_file, planner, int(self._param("seed")),
-               bool(self._param("refine_pose")), max_views, tuple(sorted(reach.items())))
+        # Without a database, an episode is over class hypotheses: the class cue alone (method C).
+        source = (path, _mtime(path)) if path else ("class", self._class_key())
+        key = (source, params_file, planner, int(self._param("seed")), bool(self._param("refine_pose")), max_views,
+               tuple(sorted(reach.items())))
         if self._engine is None or key != self._engine_key:
             params = ActiveParams.from_file(params_file)
             try:
@@ -435,33 +443,55 @@ class RecognizerNode(Node):
                     params = replace(params, max_views=int(max_views))
             except ConfigError as exc:
                 raise ConfigError(f"node parameters: {exc}") from None
-            db = load_database(path)
-            models = None
-            if bool(self._param("refine_pose")):
-                models = rebuild_models(db.manifest, OnMissing.WARN, self.get_logger().warn,
-                                        "the final pose of that object is not refined")
-            self._engine = make_engine(db, params, planner, int(self._param("seed")), models)
+            if path:
+                db = load_database(path)
+                models = None
+                if bool(self._param("refine_pose")):
+                    models = rebuild_models(db.manifest, OnMissing.WARN, self.get_logger().warn,
+                                            "the final pose of that object is not refined")
+                self._engine = make_engine(db, params, planner, int(self._param("seed")), models)
+            else:
+                from ..classes.cue import ClassCue
+
+                cue = ClassCue(self._class_recognizer())
+                self._engine = Engine(cue.catalogue(), [cue], params, planner, int(self._param("seed")))
             self._engine_key = key
         return self._engine
 
-    def _classify(self, engine: Engine) -> dict:
-        """`class` and `classes` of the last view's silhouette (method C), or `class_error`."""
+    def _class_key(self) -> tuple:
+        path = str(self._param("class_model"))
+        return path, _mtime(path), bool(self._param("class_fit"))
+
+    def _class_recognizer(self):
+        """The ClassRecognizer of `class_model` (loaded again when the folder or `class_fit` changes)."""
         from ..classes.fitting import FitParams
         from ..classes.recognizer import ClassRecognizer, ClassRecognizerParams
         from ..classes.training import load_class_model
 
-        path = str(self._param("class_model"))
+        key = self._class_key()
+        if self._classes is None or self._classes[0] != key:
+            self._classes = (key, ClassRecognizer(load_class_model(key[0]),
+                                                  ClassRecognizerParams(fit=FitParams(enabled=key[2]))))
+        return self._classes[1]
+
+    def _classify(self, engine: Engine) -> dict:
+        """`class` and `classes`: of the episode's class hypotheses when the episode was over classes,
+        else of the last view's silhouette (method C), or `class_error`."""
+        from ..classes.cue import class_posterior
+
+        if engine.cues[0].name == "class":
+            hyps = engine.tracker.hypotheses
+            best = hyps[0] if hyps else None
+            recognizer = engine.cues[0].recognizer
+            shape = None if best is None else dict(recognizer.gallery[best.object_index].shape)
+            return {"class": None if best is None else best.object, "classes": class_posterior(hyps),
+                    "class_shape": shape, "class_pose": None if best is None else best.latent}
         try:
-            p = Path(path)
-            fit = bool(self._param("class_fit"))
-            key = (path, p.stat().st_mtime if p.exists() else None, fit)
-            if self._classes is None or self._classes[0] != key:
-                self._classes = (key, ClassRecognizer(load_class_model(path),
-                                                      ClassRecognizerParams(fit=FitParams(enabled=fit))))
+            recognizer = self._class_recognizer()
             masks = [proposal.mask for _, proposal in engine.seen if proposal.mask is not None]
             if not masks:
                 raise FdError("no view gave a silhouette")
-            result = self._classes[1].recognize_mask(masks[-1])
+            result = recognizer.recognize_mask(masks[-1])
         except (FdError, OSError) as exc:
             self.get_logger().error(f"class recognition failed: {exc}")
             return {"class": None, "classes": [], "class_error": str(exc)}
