@@ -57,14 +57,16 @@ def model_for(params: ClassTrainingParams):
     import hashlib
 
     import fd_active_recog.classes.features as features_module
+    import fd_active_recog.classes.forest as forest
+    import fd_active_recog.classes.forest_kernel as forest_kernel
     import fd_active_recog.classes.training as training
     import fd_active_recog.objects.outline_kernel as outline_kernel
     import fd_active_recog.objects.silhouette_mesh as silhouette_mesh
 
-    # Keyed by the code that makes the model too (synthesis, renderer, features): a model built by
-    # other code is not reused.
+    # Keyed by the code that makes the model too (synthesis, renderer, features, forests): a model
+    # built by other code is not reused.
     code = hashlib.sha256(b"".join(Path(m.__file__).read_bytes() for m in (
-        training, features_module, silhouette_mesh, outline_kernel))).hexdigest()[:12]
+        training, features_module, silhouette_mesh, outline_kernel, forest, forest_kernel))).hexdigest()[:12]
     key = "_".join(str(v) for v in (params.poses, params.cameras, params.perturbations, params.features,
                                      params.trees, params.depth, params.seed, code))
     path = cache_dir() / "bench" / f"human_classes_{key}"

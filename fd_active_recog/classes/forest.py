@@ -21,9 +21,13 @@ Split search (histogram, LightGBM style, with the random forest's feature sampli
   all nodes of a level are scored at once: a class histogram per (node, feature, bin), its
   cumulative sum over the bins gives c_l for every threshold, c_r = c_n - c_l, then the
   weighted child index above, and the arg-min per node (ties: first feature drawn, then lowest
-  threshold). The histograms are dense arrays (nodes x features x bins x classes) while nodes
-  are large, and sorted sparse runs (only the bins that occur) once they are small; both give
-  the same choice;
+  threshold). The training runs that search compiled (`forest_kernel.py`): each (node, feature)
+  pair's samples are walked in code order, updating c_l, Pi c_l and the two quadratic forms
+  sample by sample, O(classes) per sample and feature. The histograms of the numpy search
+  (`method="dense"`: nodes x features x bins x classes; `"sparse"`: sorted runs of the bins that
+  occur) remain for checking it: dense and compiled make the same choices (bit for bit under
+  Gini); the sparse form's subtraction of running totals across segments loses about 1e-11 of a
+  score, enough to pick a worse split among near-equal ones;
 - a node becomes a leaf at `max_depth`, below `min_samples_split` samples, when C(n) = 0, or when
   no split leaves `min_samples_leaf` samples on each side.
 
@@ -306,9 +310,10 @@ def best_split(
     codes: np.ndarray, y: np.ndarray, Pi: np.ndarray, n_bins: int, min_samples_leaf: int = 1, method: str = "auto"
 ) -> tuple[int, int, float]:
     """(feature column, bin b, weighted child index) of one node's best split "code <= b goes left", through
-    the training's search (`method`: "auto", "dense" or "sparse" histograms); column -1 if none is valid."""
-    if method not in ("auto", "dense", "sparse"):
-        raise ValueError(f"method must be auto, dense or sparse, got {method!r}")
+    the training's search (`method`: "auto" or "compiled", the compiled walk; "dense" or "sparse"
+    histograms); column -1 if none is valid."""
+    if method not in ("auto", "compiled", "dense", "sparse"):
+        raise ValueError(f"method must be auto, compiled, dense or sparse, got {method!r}")
     codes, y, Pi = _node_inputs(codes, y, Pi, n_bins)
     m, f = codes.shape
     counts = np.bincount(y, minlength=Pi.shape[0])[None]
@@ -418,9 +423,18 @@ def _block_sparse(g, node, y, counts, Pi, gini, B, min_leaf):
 def _best_splits(codes, rows, node, y, F, counts, Pi, B, min_leaf, method="auto"):
     """Best split per node of a level: samples `rows` (sorted by `node`, ids 0..L-1), node features F (L, f).
 
-    Works through blocks of consecutive nodes (and of feature slots for a node too large for one block);
-    a later block replaces an earlier choice only when strictly better, keeping the (slot, bin) tie order.
+    "auto" and "compiled": the compiled walk (`forest_kernel.level_best_splits`). "dense" and "sparse":
+    the histogram search, through blocks of consecutive nodes (and of feature slots for a node too
+    large for one block); a later block replaces an earlier choice only when strictly better, keeping
+    the (slot, bin) tie order.
     """
+    if method in ("auto", "compiled"):
+        from .forest_kernel import level_best_splits
+
+        node_start = np.r_[0, np.cumsum(counts.sum(axis=1))].astype(np.int64)
+        return level_best_splits(codes, np.asarray(rows, np.int64), node_start, np.asarray(F, np.int64),
+                                 np.asarray(y, np.int64), np.asarray(counts, np.int64),
+                                 np.asarray(Pi, np.float64), is_gini(Pi), int(B), int(min_leaf))
     L, f = F.shape
     C = counts.shape[1]
     gini = is_gini(Pi)
@@ -438,7 +452,7 @@ def _best_splits(codes, rows, node, y, F, counts, Pi, B, min_leaf, method="auto"
         nb = node[s0:s1] - a
         yb = y[s0:s1]
         rb = rows[s0:s1]
-        dense = method == "dense" or (method == "auto" and (z - a) * B <= m)
+        dense = method == "dense"
         step = max(1, _BLOCK_CELLS // max(1, m * C))
         for j0 in range(0, f, step):
             slots = F[a:z, j0 : j0 + step]

@@ -92,7 +92,7 @@ def test_gini_special_case_equals_brute_force_on_a_hand_built_node():
         assert scores[j, k] == pytest.approx(v, abs=1e-12)
         assert edges[j, k] == (np.unique(X[:, j])[k] + np.unique(X[:, j])[k + 1]) / 2
     assert np.isinf(np.delete(scores, [k for k in range(255) if (0, k) in brute], axis=1)[0]).all()
-    for method in ("dense", "sparse"):
+    for method in ("dense", "sparse", "compiled"):
         j, b, s = best_split(codes, y, gini_weights(C), 256, method=method)
         assert (j, b) == best and s == pytest.approx(brute[best], abs=1e-12)
     # the forest's root makes the same choice (all features, no bootstrap)
@@ -114,7 +114,7 @@ def test_similarity_aware_index_separates_dissimilar_classes_where_gini_ties():
     assert best_split(codes, y, gini_weights(4), 16)[0] == 0  # ... and its tie-break takes the first feature
     s = split_scores(codes, y, Pi, 16)
     assert s[1, 0] < s[0, 0] - 1.0  # the similarity-aware index prefers the dissimilar split by far
-    for method in ("dense", "sparse"):
+    for method in ("dense", "sparse", "compiled"):
         assert best_split(codes, y, Pi, 16, method=method)[:2] == (1, 0)
     root = RandomForest.fit(X, y, ForestParams(n_trees=1, max_depth=1, max_features=1.0, bootstrap=False),
                             class_distances=D, sigma=1.0, workers=1)
@@ -142,7 +142,7 @@ def test_weights_and_index():
         RandomForest.fit(np.zeros((4, 2)), np.zeros(4, int), Pi=np.array([[0, 1], [0.5, 0]]))
 
 
-def test_dense_and_sparse_search_agree(rng):
+def test_dense_sparse_and_compiled_search_agree(rng):
     for trial in range(6):
         m, f, C, B = [(30, 5, 3, 16), (400, 8, 6, 64), (2000, 3, 10, 256)][trial % 3]
         X = rng.normal(size=(m, f))
@@ -154,8 +154,10 @@ def test_dense_and_sparse_search_agree(rng):
         scores = split_scores(codes, y, Pi, B, min_samples_leaf=leaf)
         a = best_split(codes, y, Pi, B, leaf, method="dense")
         b = best_split(codes, y, Pi, B, leaf, method="sparse")
-        assert a[:2] == b[:2] == np.unravel_index(np.argmin(scores), scores.shape)
+        c = best_split(codes, y, Pi, B, leaf, method="compiled")
+        assert a[:2] == b[:2] == c[:2] == np.unravel_index(np.argmin(scores), scores.shape)
         assert a[2] == pytest.approx(b[2], rel=1e-12) and a[2] == pytest.approx(scores.min(), rel=1e-12)
+        assert c[2] == pytest.approx(a[2], rel=1e-9)  # summed sample by sample: a few ulps apart
 
 
 def test_min_samples_leaf_and_depth_are_respected(data):
