@@ -423,10 +423,11 @@ def _block_sparse(g, node, y, counts, Pi, gini, B, min_leaf):
 def _best_splits(codes, rows, node, y, F, counts, Pi, B, min_leaf, method="auto"):
     """Best split per node of a level: samples `rows` (sorted by `node`, ids 0..L-1), node features F (L, f).
 
-    "auto" and "compiled": the compiled walk (`forest_kernel.level_best_splits`). "dense" and "sparse":
-    the histogram search, through blocks of consecutive nodes (and of feature slots for a node too
-    large for one block); a later block replaces an earlier choice only when strictly better, keeping
-    the (slot, bin) tie order.
+    "auto" and "compiled": the compiled walk (`forest_kernel.level_best_splits`). "dense", "sparse" and
+    "histogram" (dense for blocks of large nodes, sparse for the rest: the search before the compiled
+    one): the histogram search, through blocks of consecutive nodes (and of feature slots for a node
+    too large for one block); a later block replaces an earlier choice only when strictly better,
+    keeping the (slot, bin) tie order.
     """
     if method in ("auto", "compiled"):
         from .forest_kernel import level_best_splits
@@ -452,7 +453,7 @@ def _best_splits(codes, rows, node, y, F, counts, Pi, B, min_leaf, method="auto"
         nb = node[s0:s1] - a
         yb = y[s0:s1]
         rb = rows[s0:s1]
-        dense = method == "dense"
+        dense = method == "dense" or (method == "histogram" and (z - a) * B <= m)
         step = max(1, _BLOCK_CELLS // max(1, m * C))
         for j0 in range(0, f, step):
             slots = F[a:z, j0 : j0 + step]
