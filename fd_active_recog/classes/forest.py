@@ -271,26 +271,46 @@ def fit_bins(X: np.ndarray, n_bins: int = MAX_BINS, max_rows: int = _BIN_ROWS, s
 
 
 def bin_features(X: np.ndarray, edges: np.ndarray) -> np.ndarray:
-    """(n, D) uint8 codes: code = number of edges <= x, so code <= b  <=>  x < edges[d, b]."""
+    """(n, D) uint8 codes: code = number of edges <= x, so code <= b  <=>  x < edges[d, b] (compiled)."""
+    from .forest_kernel import bin_codes
+
     X = np.asarray(X)
     n, D = X.shape
     if edges.shape[0] != D:
         raise ValueError(f"{edges.shape[0]} features of bin edges for {D} features")
-    codes = np.empty((n, D), dtype=np.uint8)
-    step = max(1, _BLOCK_CELLS // (4 * n))
-    for s in range(0, D, step):  # a block of features at a time, each column contiguous
-        block = np.ascontiguousarray(np.asarray(X[:, s : s + step], dtype=np.float64).T)
-        codes[:, s : s + step] = np.stack(
-            [
-                np.searchsorted(e[np.isfinite(e)], col, side="right")
-                for e, col in zip(edges[s : s + step], block, strict=True)
-            ],
-            axis=1,
-        )
-    return codes
+    # The finite edges of each feature come first (fit_bins pads with +inf).
+    n_edges = np.isfinite(edges).sum(axis=1).astype(np.int64)
+    return bin_codes(X, np.ascontiguousarray(edges, dtype=np.float64), n_edges)
 
 
-# --- the split search ----------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class BinnedFeatures:
+    """Features cut into bins once (`fit_bins`, `bin_features`), for forests grown on the same rows:
+    method C's three forests share one set (F_A and F_C on its first rows)."""
+
+    codes: np.ndarray  # (n, D) uint8
+    edges: np.ndarray  # (D, n_bins - 1) ascending, padded with +inf
+
+    @classmethod
+    def of(cls, X: np.ndarray, n_bins: int = MAX_BINS, seed: int = 0) -> BinnedFeatures:
+        """Checked (finite, non-empty 2-D) features X (n, D), binned."""
+        X = np.asarray(X)
+        if X.ndim != 2 or X.shape[0] < 1 or X.shape[1] < 1:
+            raise ValueError(f"X must be a non-empty (n, D) array, got shape {X.shape}")
+        step = max(1, _BLOCK_CELLS // X.shape[1])
+        if not all(np.isfinite(X[i : i + step]).all() for i in range(0, X.shape[0], step)):
+            raise ValueError("X holds NaN or infinite values")
+        edges = fit_bins(X, n_bins, seed=seed)
+        return cls(bin_features(X, edges), edges)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(rows, features)."""
+        return self.codes.shape
+
+    def head(self, rows: int) -> BinnedFeatures:
+        """The first `rows` rows (a view of the codes, the same edges)."""
+        return BinnedFeatures(self.codes[:rows], self.edges)
 
 
 def split_scores(
@@ -633,7 +653,7 @@ class RandomForest:
     @classmethod
     def fit(
         cls,
-        X: np.ndarray,
+        X: np.ndarray | BinnedFeatures,
         y: np.ndarray,
         params: ForestParams = ForestParams(),
         Pi: np.ndarray | None = None,
@@ -643,7 +663,8 @@ class RandomForest:
         workers: int | None = None,
         progress: bool | Callable[[int, int], None] = False,
     ) -> RandomForest:
-        """Grow a forest on features X (n, D) and labels y in 0..C-1, split by the index of eq. (8).
+        """Grow a forest on features X (n, D), or features binned once (`BinnedFeatures`), and labels y
+        in 0..C-1, split by the index of eq. (8).
 
         The criterion's weights are `Pi`, or `similarity_weights(class_distances, sigma)`, or (neither
         given) Gini's 1 - I over `n_classes` (default max(y) + 1). `workers` processes (default: all
@@ -651,15 +672,16 @@ class RandomForest:
         called with (trees done, trees) after each tree.
         """
         started = time.perf_counter()
-        X = np.asarray(X)
+        binned_in = isinstance(X, BinnedFeatures)
+        if not binned_in:
+            X = np.asarray(X)
+            if X.ndim != 2 or X.shape[0] < 1 or X.shape[1] < 1:
+                raise ValueError(f"X must be a non-empty (n, D) array, got shape {X.shape}")
         y = np.asarray(y)
-        if X.ndim != 2 or X.shape[0] < 1 or X.shape[1] < 1:
-            raise ValueError(f"X must be a non-empty (n, D) array, got shape {X.shape}")
         if y.shape != (X.shape[0],) or not (np.issubdtype(y.dtype, np.integer) or y.dtype == bool):
             raise ValueError(f"y must be ({X.shape[0]},) integer labels, got {y.dtype} {y.shape}")
-        step = max(1, _BLOCK_CELLS // X.shape[1])
-        if not all(np.isfinite(X[i : i + step]).all() for i in range(0, X.shape[0], step)):
-            raise ValueError("X holds NaN or infinite values")
+        if binned_in and X.edges.shape[1] != params.n_bins - 1:
+            raise ValueError(f"features binned into {X.edges.shape[1] + 1} bins for a forest of {params.n_bins}")
         if Pi is not None and class_distances is not None:
             raise ConfigError("give Pi or class distances (and sigma), not both")
         if class_distances is not None:
@@ -673,8 +695,8 @@ class RandomForest:
         if y.min() < 0 or y.max() >= C:
             raise ValueError(f"labels must be in [0, {C - 1}], got [{y.min()}, {y.max()}]")
         y = y.astype(np.int64)
-        edges = fit_bins(X, params.n_bins, seed=params.seed)
-        codes = bin_features(X, edges)
+        features = X if binned_in else BinnedFeatures.of(X, params.n_bins, params.seed)
+        codes, edges = features.codes, features.edges
         binned = time.perf_counter()
         T = params.n_trees
         seeds = np.random.SeedSequence(params.seed).spawn(T)

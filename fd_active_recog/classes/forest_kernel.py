@@ -116,3 +116,30 @@ def level_best_splits(codes: np.ndarray, rows: np.ndarray, node_start: np.ndarra
                             best_slot[node] = slot
                             best_code[node] = g[i]
     return best, best_slot, best_code
+
+
+@numba.njit(cache=True, nogil=True)
+def bin_codes(X: np.ndarray, edges: np.ndarray, n_edges: np.ndarray, block: int = 256) -> np.ndarray:
+    """(n, D) uint8 codes: code = the number of finite edges of the feature <= x (a binary search over
+    `edges[d, :n_edges[d]]`, compared in float64; as numpy's searchsorted(side="right")).
+
+    Features go in blocks of `block`, whose edges stay in cache while every row's values of the
+    block are looked up, row by row (X is row-major).
+    """
+    n, D = X.shape
+    codes = np.empty((n, D), np.uint8)
+    for d0 in range(0, D, block):
+        d1 = min(D, d0 + block)
+        for i in range(n):
+            for d in range(d0, d1):
+                x = np.float64(X[i, d])
+                lo = 0
+                hi = n_edges[d]
+                while lo < hi:
+                    mid = (lo + hi) // 2
+                    if edges[d, mid] <= x:
+                        lo = mid + 1
+                    else:
+                        hi = mid
+                codes[i, d] = lo
+    return codes

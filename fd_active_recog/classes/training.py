@@ -36,7 +36,7 @@ from ..geometry.frames import look_at_rotation, make_transform
 from ..objects.render import render_model_silhouette
 from ..objects.silhouette_mesh import SilhouetteMesh
 from .features import RectanglePairs, align_silhouette, features, integral_images
-from .forest import ForestParams, RandomForest, similarity_weights
+from .forest import BinnedFeatures, ForestParams, RandomForest, similarity_weights
 
 FORMAT_NAME = "fd_active_recog.classes.model"
 FORMAT_VERSION = 1
@@ -276,13 +276,20 @@ def train_class_model(prior_name: str, prior_factory: Callable[[], Any], gallery
     jittered = np.stack(rendered[len(jobs):]) if jitter else np.zeros((0, K, params.size, params.size), np.uint8)
     synth_s = time.perf_counter() - started
     pairs = RectanglePairs.random(params.features, params.size, np.random.default_rng(params.seed + 1))
-    # One feature matrix for both sets: F_A and F_C read its first rows (a view) and F_S all of it,
-    # so the paper's sizes (125,000 x 12,000 float32, 6 GB) are held once, not copied for F_S.
+    # One feature matrix for both sets, binned once: F_A and F_C read its first rows (a view) and
+    # F_S all of it, so the paper's sizes (137,500 x 12,000 float32, 6.6 GB) are held once, not
+    # copied for F_S, and only until their 1.65 GB of bin codes exist.
     all_imgs = np.concatenate([templates.reshape(-1, params.size, params.size),
                                jittered.reshape(-1, params.size, params.size)])
     X_all = features(integral_images(all_imgs.astype(np.float32) / 255.0, np.float32), pairs)
     del all_imgs
-    X = X_all[: N * M * K]
+    fp = ForestParams(n_trees=params.trees, max_depth=params.depth, seed=params.seed)
+    # Binned once for the three forests (F_A and F_C take the first rows): binning the paper's
+    # 137,500 x 12,000 features took some 110 s a forest.
+    binned = BinnedFeatures.of(X_all, fp.n_bins, fp.seed)
+    n_samples = len(X_all)
+    del X_all
+    X = binned.head(N * M * K)
     label = np.indices((N, M, K)).reshape(3, -1)
     jitter_class = np.repeat(np.repeat(np.arange(N), max(1, params.perturbations // params.cameras)), K) \
         if len(jittered) else np.zeros(0, int)
@@ -294,9 +301,8 @@ def train_class_model(prior_name: str, prior_factory: Callable[[], Any], gallery
     base = np.asarray(prior.mesh(mean_shape, None, origin="centre").vertices)
     camera_views = [base @ Rk for Rk in R]  # the rest mesh in each camera's frame
     D_S, D_A, D_C = (_mean_vertex_distances(v) for v in (rest, pose_meshes, camera_views))
-    fp = ForestParams(n_trees=params.trees, max_depth=params.depth, seed=params.seed)
     forest_progress = bool(progress)
-    F_S = RandomForest.fit(X_all, np.concatenate([label[0], jitter_class]), fp,
+    F_S = RandomForest.fit(binned, np.concatenate([label[0], jitter_class]), fp,
                            Pi=similarity_weights(D_S, _sigma(D_S)), workers=workers, progress=forest_progress)
     F_A = RandomForest.fit(X, label[1], fp, Pi=similarity_weights(D_A, _sigma(D_A)), workers=workers,
                            progress=forest_progress)
@@ -311,7 +317,7 @@ def train_class_model(prior_name: str, prior_factory: Callable[[], Any], gallery
         "poses": [list(p) for p in poses],
         "params": asdict(params),
         "mesh_distances": {"shape": D_S.tolist()},
-        "training_silhouettes": int(len(X_all)),
+        "training_silhouettes": int(n_samples),
         "synthesis_seconds": round(synth_s, 3),
         "seconds": round(time.perf_counter() - started, 3),
     }

@@ -6,9 +6,12 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from fd_active_recog.classes.forest import (
     FORMAT_VERSION,
+    BinnedFeatures,
     ForestFileError,
     ForestParams,
     RandomForest,
@@ -237,3 +240,31 @@ def test_bad_parameters_are_config_errors():
             ForestParams(**bad)
     assert ForestParams().features_per_node(200) == 14
     assert ForestParams(max_features=0.5).features_per_node(20) == 10
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(1, 400), st.integers(1, 12), st.integers(2, 256), st.integers(0, 2**31 - 1))
+def test_compiled_binning_is_searchsorted(n, D, n_bins, seed):
+    """bin_features (compiled) counts the finite edges <= x, as searchsorted(side="right") does,
+    for repeated values, values on an edge and features with fewer distinct values than bins."""
+    rng = np.random.default_rng(seed)
+    X = np.round(rng.normal(size=(n, D)) * rng.choice([1, 3, 100], size=D), 1).astype(np.float32)
+    edges = fit_bins(X, n_bins)
+    X[: n // 2, 0] = edges[0, 0] if np.isfinite(edges[0, 0]) else X[0, 0]  # values exactly on an edge
+    codes = bin_features(X, edges)
+    for d in range(D):
+        e = edges[d][np.isfinite(edges[d])]
+        np.testing.assert_array_equal(codes[:, d], np.searchsorted(e, X[:, d].astype(np.float64), side="right"))
+
+
+def test_forests_on_shared_bins_are_the_forests_on_the_features(data):
+    (X, y), _ = data
+    binned = BinnedFeatures.of(X)
+    params = ForestParams(n_trees=3, max_depth=6, seed=2)
+    a = RandomForest.fit(X, y, params, workers=1)
+    b = RandomForest.fit(binned, y, params, workers=1)
+    assert np.array_equal(a.feature, b.feature) and np.array_equal(a.threshold, b.threshold, equal_nan=True)
+    head = RandomForest.fit(binned.head(len(y) // 2), y[: len(y) // 2], params, workers=1)
+    assert head.info["n_samples"] == len(y) // 2
+    with pytest.raises(ValueError, match="bins"):
+        RandomForest.fit(binned, y, ForestParams(n_trees=1, n_bins=16), workers=1)

@@ -1,40 +1,20 @@
 """The recognizer node's class answer (method C): `class_model` set, ~/recognize also says which
-class the last view's silhouette belongs to; a bad model is reported and the object still answered."""
+class the last view's silhouette belongs to, a bad model is reported and the object still
+answered; with no database, the episode is over class hypotheses (the class cue alone)."""
 
 import pytest
+from class_gallery import GALLERY
 from ros_harness import camera, recognizer
 
 pytest.importorskip("fd_active_recog.classes.human")
 
 
-@pytest.fixture(scope="module")
-def class_model(tmp_path_factory):
-    from fd_active_recog.classes.assets import makehuman_data_dir
-
-    try:
-        makehuman_data_dir()
-    except Exception:  # noqa: BLE001 - the assets are an install-time download
-        pytest.skip("the MakeHuman assets (anny wheel) are not installed")
-    from fd_active_recog.classes.priors import human_family
-    from fd_active_recog.classes.training import ClassTrainingParams, GalleryClass, train_class_model
-
-    fam = human_family()
-    gallery = [GalleryClass("slim", fam.validate({"weight": 0.05})),
-               GalleryClass("heavy", fam.validate({"weight": 1.0}))]
-    model = train_class_model("human", human_family, gallery,
-                              ClassTrainingParams(poses=2, cameras=4, perturbations=4, features=200, trees=3, depth=8),
-                              workers=1, progress=False)
-    path = tmp_path_factory.mktemp("classmodel") / "model"
-    model.save(path)
-    return path
-
-
-def test_the_answer_carries_the_class_of_the_last_view(ros, world, class_model):
+def test_the_answer_carries_the_class_of_the_last_view(ros, world, class_model_dir):
     camera(ros, world, "duck")
-    recognizer(ros, world, "-p", f"class_model:={class_model}")
+    recognizer(ros, world, "-p", f"class_model:={class_model_dir}")
     ok, doc = ros.trigger(timeout=120)
     assert doc["object"] == "duck", ros.logs()
-    assert doc["class"] in ("slim", "heavy") and {c["class"] for c in doc["classes"]} <= {"slim", "heavy"}
+    assert doc["class"] in GALLERY and {c["class"] for c in doc["classes"]} <= set(GALLERY)
 
 
 def test_a_bad_class_model_is_reported_and_the_object_still_answered(ros, world, tmp_path):
@@ -48,7 +28,6 @@ def test_a_bad_class_model_is_reported_and_the_object_still_answered(ros, world,
 def test_without_a_database_an_episode_is_over_class_hypotheses(ros, tmp_path, class_model_dir):
     """The class cue alone drives the episode: the node plans the second view over class
     hypotheses, the virtual camera moves there, and the answer is the class with its pose."""
-    from class_gallery import GALLERY
     from geometry_msgs.msg import PoseStamped
 
     from fd_active_recog.classes.priors import human_family
