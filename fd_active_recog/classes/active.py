@@ -9,9 +9,10 @@ the turned camera and aligned). The offset taken is the one after which the true
 expected to be the likeliest (`expected_correct`), with the recognizer's own likelihood width.
 The two views' posteriors multiply (the views are taken as independent given the class).
 
-Measured (docs/benchmarks.md): after one view at 80 %, any turn but the half turn helps, and the
+Measured (docs/benchmarks.md): after one view at 72-87 %, any turn but the half turn helps, and the
 planned turn was no better than a random one on the validation scenes (88.3 % against 88.2 %)
-and 3.3 points better on the benchmark's.
+and on one benchmark seed's (81.7 % both), 5.5 points better on the other's. The engine's class
+cue (`cue.py`) plans over any reachable view instead.
 """
 
 from __future__ import annotations
