@@ -10,11 +10,10 @@ size and place in the image say where the body is:
 - the body's centre lies on the ray through the silhouette's bounding-box centre, at the view's
   known distance or, failing that, at f * extent / pixels, the extent being the posed mesh's
   height and width seen from d;
-- the fit's render camera looks at the body from d with the body's z as image up; the same
-  camera, turned to look at that centre from the view's optical centre with the view's image up,
-  fixes the body's orientation: R_cam_body = R_cam_view R_body_view^T, each R_x_view the look-at
-  rotation in frame x. Like the paper's and the training's cameras, the view is taken upright:
-  the body's up is the image's up.
+- the prior's bodies stand upright (z up, as ROS's world frames are), so the body is turned
+  about the world's z until the fit's azimuth faces the camera; the camera's elevation above the
+  body is the arm's, not the fit's. Like the paper's and the training's cameras, the view is
+  taken upright: the world's up is the image's up.
 
 A hypothesis' cost on a view is its negative log likelihood in the recognizer's units:
 -log P_S(class) of that view's shape forest plus the chamfer cost of the silhouette the class's
@@ -37,11 +36,12 @@ import numpy as np
 from ..active.cue import Cue, Hypothesis, Proposal, View
 from ..errors import FdError, ImageError
 from ..geometry.camera import CameraIntrinsics
-from ..geometry.frames import look_at_rotation, make_transform
+from ..geometry.frames import invert_transform, look_at_rotation, make_transform
 from ..geometry.viewsphere import ViewSphere, view_sphere_for_count
+from ..silhouette.contour import SegmentationParams, extract_contour, half_contrast_region
 from .chamfer import OrientedDistanceTransform, edge_orientations, oriented_chamfer
 from .features import align_silhouette
-from .fitting import ALIGNED_THRESHOLD, MeshSilhouettes, QuerySilhouette
+from .fitting import ALIGNED_THRESHOLD, MeshSilhouettes, QuerySilhouette, unit_phase
 from .recognizer import ClassRecognizer, hypothesis_view
 from .training import RENDER, RENDER_DISTANCE_RADII
 
@@ -52,8 +52,10 @@ MIN_SHAPE_PROBABILITY = 1e-3
 # silhouettes, 20 random bodies, poses and cameras): median 0.033, 10th percentile 0.018.
 # Predictions closer than that 10th percentile are not told apart.
 ENERGY_DEAD_ZONE = 0.018
-# Posed bodies kept for scoring and planning (some 1.2 MB each for the human prior).
+# Posed bodies kept for scoring and planning (some 1.2 MB each for the human prior), and
+# predicted silhouettes with their edges (some 5 kB each at 64 pixels).
 MAX_POSED_BODIES = 48
+MAX_PREDICTIONS = 8192
 
 
 @dataclass
@@ -94,38 +96,41 @@ class ClassCatalogue:
         return np.zeros((len(self.names), 3))
 
 
-def image_silhouette(image: np.ndarray) -> tuple[np.ndarray | None, dict[str, bool]]:
+def image_silhouette(image: np.ndarray, params: SegmentationParams = SegmentationParams()
+                     ) -> tuple[np.ndarray | None, dict[str, bool]]:
     """The object's pixels in an image (the silhouette cue's segmentation finds the object, its outline
     is put at half contrast), None when the image shows no usable object, and the segmentation's flags."""
-    from ..silhouette.contour import extract_contour, half_contrast_region
-
-    contour = extract_contour(image)
-    mask = half_contrast_region(image, contour) if contour.usable else None
+    contour = extract_contour(image, params=params)
+    mask = half_contrast_region(image, contour, params) if contour.usable else None
     # Not the filled contour: a silhouette a pixel wider all round than the object classified 5 of
     # 12 rendered bodies against 10 of 12 for the exact one (half_contrast_region gives the edge).
     return (None if mask is None else mask.astype(np.uint8)), contour.flags()
 
 
-def body_in_camera(mask: np.ndarray, camera: CameraIntrinsics, vertices: np.ndarray, direction: np.ndarray,
-                   distance: float | None = None) -> np.ndarray:
-    """T_cam_body of a body (centred vertices) that the fit sees from `direction`, placed on the ray
-    through the silhouette's box centre at `distance` or at the depth its extent in pixels gives."""
+def body_in_world(mask: np.ndarray, camera: CameraIntrinsics, T_world_cam: np.ndarray, vertices: np.ndarray,
+                  direction: np.ndarray, distance: float | None = None) -> np.ndarray:
+    """T_world_body of an upright body (centred vertices, z up) that the fit sees from `direction`:
+    its centre on the ray through the silhouette's box centre, at `distance` or at the depth its
+    extent in pixels gives, and turned about world z so that the fit's azimuth faces the camera."""
     ys, xs = np.nonzero(mask)
-    x0, x1, y0, y1 = xs.min(), xs.max() + 1, ys.min(), ys.max() + 1
+    x0, x1, y0, y1 = xs.min(), xs.max(), ys.min(), ys.max()  # pixel centres at whole coordinates
     ray = np.append(camera.normalize(np.array([[(x0 + x1) / 2.0, (y0 + y1) / 2.0]]))[0], 1.0)
-    R_body_view = look_at_rotation(-np.asarray(direction, float))
     if distance is None:
-        # Weak perspective: the box is the mesh's extent across the view's axes over the depth.
+        # Weak perspective: the box spans the mesh's extent across the view's axes over the depth.
+        R_body_view = look_at_rotation(-np.asarray(direction, float))
         width = np.ptp(vertices @ R_body_view[:, 0])
         height = np.ptp(vertices @ R_body_view[:, 1])
-        depth = (camera.fx * width + camera.fy * height) / float((x1 - x0) + (y1 - y0))
-        centre = ray * depth
+        depth = (camera.fx * width + camera.fy * height) / float((x1 - x0 + 1) + (y1 - y0 + 1))
+        centre_cam = ray * depth
     else:
-        centre = ray / np.linalg.norm(ray) * float(distance)
-    # The upright camera looking at the centre from the view's optical centre, in the view's frame.
-    # It differs from the view's own frame by the small turn towards an off-axis body.
-    R_cam_view = look_at_rotation(centre, up=np.array([0.0, -1.0, 0.0]))
-    return make_transform(R_cam_view @ R_body_view.T, centre)
+        centre_cam = ray / np.linalg.norm(ray) * float(distance)
+    T = np.asarray(T_world_cam, float)
+    centre = T[:3, :3] @ centre_cam + T[:3, 3]
+    # The prior's bodies stand upright: the camera's elevation is the arm's, only the azimuth is the fit's.
+    u = T[:3, 3] - centre
+    yaw = np.arctan2(u[1], u[0]) - np.arctan2(direction[1], direction[0])
+    c, s = np.cos(yaw), np.sin(yaw)
+    return make_transform(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]), centre)
 
 
 class ClassCue(Cue):
@@ -133,16 +138,19 @@ class ClassCue(Cue):
 
     name = "class"
 
-    def __init__(self, recognizer: ClassRecognizer, sigma: float | None = None, family=None) -> None:
-        """`sigma`: the chamfer cost of one unit (the recognizer's fit_sigma by default)."""
+    def __init__(self, recognizer: ClassRecognizer, sigma: float | None = None, family=None,
+                 segmentation: SegmentationParams = SegmentationParams()) -> None:
+        """`sigma`: the chamfer cost of one unit (the recognizer's fit_sigma by default); `segmentation`:
+        how the object is found in an image (the active parameter file's `recognizer.segmentation`)."""
         self.recognizer = recognizer
+        self.segmentation = segmentation
         self.model = recognizer.model
         self.names = [c.name for c in self.model.classes]
         self.shapes = [dict(c.shape) for c in self.model.classes]
         self.sigma = float(sigma if sigma is not None else recognizer.params.fit_sigma)
         self._family = family
         self._silhouettes: MeshSilhouettes | None = None
-        self._predicted: dict[tuple, tuple[np.ndarray, np.ndarray, OrientedDistanceTransform | None]] = {}
+        self._predicted: dict[tuple, tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]] = {}
 
     def catalogue(self) -> ClassCatalogue:
         """The engine's catalogue of this cue's gallery."""
@@ -161,26 +169,31 @@ class ClassCue(Cue):
     # -- proposals ----------------------------------------------------------------------------
     def propose(self, view: View) -> Proposal:
         """The recognizer's classes of the view's silhouette as candidates; the aligned query as evidence."""
-        mask, flags = (np.asarray(view.mask) != 0, {}) if view.mask is not None else image_silhouette(view.image)
         try:
-            if mask is None:
-                raise ImageError("no object in the image")
+            if view.mask is not None:
+                mask, flags = np.asarray(view.mask) != 0, {}
+            else:
+                mask, flags = image_silhouette(view.image, self.segmentation)
+            if mask is None:  # the segmentation's flags say why: no object, or too small
+                return Proposal([], None, flags, None)
             result = self.recognizer.recognize_mask(mask)  # raises for an empty or border-cut silhouette
         except ImageError:
             # The view is no evidence, and its flags say why.
-            empty = mask is None or not mask.any()
+            empty = mask is None or not np.any(mask)
             return Proposal([], None, {**flags, "no_object": empty, "touches_border": not empty}, None)
         m = np.asarray(mask) != 0
         floor = min((f.cost for f in result.fits), default=0.0)
         query = result.query or QuerySilhouette(align_silhouette(m, self.model.size) >= ALIGNED_THRESHOLD)
-        evidence = ClassEvidence(query, result.shape_probabilities, np.asarray(view.T_world_cam, float), floor)
+        T_world_cam = np.asarray(view.T_world_cam, float)
+        evidence = ClassEvidence(query, result.shape_probabilities, T_world_cam, floor)
         candidates = []
         if result.best is not None:
+            T_cam_world = invert_transform(T_world_cam)
             for c in result.classes:
                 k = self.names.index(c["class"])
                 motion, phase, direction = hypothesis_view(self.model, result.best, result.fit, result.fits, k)
                 body = self.silhouettes.posed(self.shapes[k], motion, phase)
-                T = body_in_camera(m, view.camera, body.vertices, direction, view.distance)
+                T = T_cam_world @ body_in_world(m, view.camera, T_world_cam, body.vertices, direction, view.distance)
                 candidates.append(ClassCandidate(k, c["class"], T, {"motion": motion, "phase": float(phase)}))
             self._trim()
         return Proposal(candidates, evidence, {**flags, **result.flags}, m.astype(np.uint8))
@@ -195,30 +208,26 @@ class ClassCue(Cue):
             raise FdError(f"class hypothesis {h.object!r} has no pose latent (not made by the class cue)")
         return str(h.latent["motion"]), float(h.latent["phase"])
 
-    def predicted(self, h: Hypothesis, direction_world: np.ndarray, with_odt: bool = False):
-        """(aligned silhouette, edge points and angles, ODT or None) hypothesis h predicts from a
+    def predicted(self, h: Hypothesis, direction_world: np.ndarray) -> tuple[np.ndarray, tuple | None]:
+        """(aligned silhouette, its edge points and angles or None) that hypothesis h predicts from a
         world direction (object centre towards camera); cached per body and direction."""
         motion, phase = self._latent(h)
         d = self._body_direction(h, direction_world)
-        key = (h.object_index, motion, round(phase, 9), *np.round(d, 6))
+        key = (h.object_index, motion, round(unit_phase(phase), 9), *np.round(d, 6))
         hit = self._predicted.get(key)
-        if hit is None or (with_odt and hit[2] is None):
-            if hit is None:
-                body = self.silhouettes.posed(self.shapes[h.object_index], motion, phase)
-                s = self.silhouettes.aligned(body, d)
-                edges = edge_orientations(s) if s.any() else None
-            else:
-                s, edges = hit[0], hit[1]
-            odt = OrientedDistanceTransform.of(s) if with_odt and s.any() else None
-            hit = (s, edges, odt)
+        if hit is None:
+            body = self.silhouettes.posed(self.shapes[h.object_index], motion, phase)
+            s = self.silhouettes.aligned(body, d)
+            hit = (s, edge_orientations(s) if s.any() else None)
             self._predicted[key] = hit
         return hit
 
     def _trim(self) -> None:
-        # Both caches grow with the episode's hypotheses and directions; bounded, refilled on demand.
-        if len(self.silhouettes._posed) > MAX_POSED_BODIES:
-            self.silhouettes.clear()
-        if len(self._predicted) > 4096:
+        # Both caches grow with the episode's hypotheses and directions; bounded (some 5 kB a
+        # prediction, 1.2 MB a posed body), refilled on demand.
+        if self._silhouettes is not None and len(self._silhouettes._posed) > MAX_POSED_BODIES:
+            self._silhouettes.clear()
+        if len(self._predicted) > MAX_PREDICTIONS:
             self._predicted.clear()
 
     def score(self, hypotheses: Sequence[Hypothesis], evidence: ClassEvidence) -> np.ndarray:
@@ -227,7 +236,7 @@ class ClassCue(Cue):
         out = np.empty(len(hypotheses))
         for i, h in enumerate(hypotheses):
             u = cam - h.centre_world
-            s, _, _ = self.predicted(h, u / np.linalg.norm(u))
+            s, _ = self.predicted(h, u / np.linalg.norm(u))
             ocm = evidence.query.cost(s) if s.any() else 1.0
             p = max(float(evidence.shape_probabilities[h.object_index]), MIN_SHAPE_PROBABILITY)
             out[i] = -np.log(p) + max(ocm - evidence.floor, 0.0) / (2.0 * self.sigma**2)
@@ -239,14 +248,16 @@ class ClassCue(Cue):
         H, V = len(hypotheses), len(directions_world)
         E = np.zeros((H, H, V), np.float32)
         for v, direction in enumerate(np.asarray(directions_world, float)):
-            pred = [self.predicted(h, direction, with_odt=True) for h in hypotheses]
+            pred = [self.predicted(h, direction) for h in hypotheses]
+            # The distance transforms (160 kB each) live for one direction only.
+            odt = [OrientedDistanceTransform.of(s) if e is not None else None for s, e in pred]
             for i in range(H):
                 for j in range(i + 1, H):
-                    (_, ei, oi), (_, ej, oj) = pred[i], pred[j]
-                    if oi is None or oj is None:
-                        ocm = 0.0 if (oi is None and oj is None) else 1.0
+                    (_, ei), (_, ej) = pred[i], pred[j]
+                    if ei is None or ej is None:
+                        ocm = 0.0 if (ei is None and ej is None) else 1.0
                     else:
-                        ocm = 0.5 * (float(oriented_chamfer(*ej, oi)) + float(oriented_chamfer(*ei, oj)))
+                        ocm = 0.5 * (float(oriented_chamfer(*ej, odt[i])) + float(oriented_chamfer(*ei, odt[j])))
                     E[i, j, v] = E[j, i, v] = max(ocm - ENERGY_DEAD_ZONE, 0.0) / (2.0 * self.sigma**2)
         self._trim()
         return E

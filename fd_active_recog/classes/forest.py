@@ -332,8 +332,8 @@ def best_split(
     """(feature column, bin b, weighted child index) of one node's best split "code <= b goes left", through
     the training's search (`method`: "auto" or "compiled", the compiled walk; "dense" or "sparse"
     histograms); column -1 if none is valid."""
-    if method not in ("auto", "compiled", "dense", "sparse"):
-        raise ValueError(f"method must be auto, compiled, dense or sparse, got {method!r}")
+    if method not in ("auto", "compiled", "dense", "sparse", "histogram"):
+        raise ValueError(f"method must be auto, compiled, dense, sparse or histogram, got {method!r}")
     codes, y, Pi = _node_inputs(codes, y, Pi, n_bins)
     m, f = codes.shape
     counts = np.bincount(y, minlength=Pi.shape[0])[None]

@@ -453,7 +453,8 @@ class RecognizerNode(Node):
             else:
                 from ..classes.cue import ClassCue
 
-                cue = ClassCue(self._class_recognizer())
+                cue = ClassCue(self._class_recognizer(), segmentation=params.recognizer.segmentation)
+                cue.silhouettes  # noqa: B018 - the prior's assets load now: missing ones fail here, not mid-episode
                 self._engine = Engine(cue.catalogue(), [cue], params, planner, int(self._param("seed")))
             self._engine_key = key
         return self._engine

@@ -385,8 +385,8 @@ def extract_contour(
 def half_contrast_region(image: np.ndarray, contour: ContourResult,
                          params: SegmentationParams = SegmentationParams()) -> np.ndarray | None:
     """The object's region with its outline at half the object's contrast: the region's interior, and
-    the pixels near its edge (two inside, one outside) whose unblurred score exceeds half the
-    region's median score.
+    the pixels near its edge (two inside, one outside) whose unblurred score lies above halfway
+    between the region's median score and the background's just outside it.
 
     The segmentation's mask is made for finding the object: its blur and an edge threshold that
     Otsu puts low on a two-level image widen it by about a pixel all round. A cue that compares
@@ -398,11 +398,16 @@ def half_contrast_region(image: np.ndarray, contour: ContourResult,
         return None
     img = validate_image(image)
     score = _score_function(_border(img)[0], params)(img)
-    level = float(np.median(score[region]))
     r = region.astype(np.uint8)
+    # Halfway between the object's level and the background's just outside it (the border method
+    # scores the background near 0, the grey methods at its grey level).
+    ring = (cv2.dilate(r, _disc(3)) != 0) & (cv2.dilate(r, _disc(1)) == 0)
+    background = float(np.median(score[ring])) if ring.any() else 0.0
+    level = float(np.median(score[region]))
+    half = 0.5 * (level + background)
     # Only a band of two pixels inside and one outside the region's edge is decided again (the
     # blur and the low edge threshold widen it by one or two): a shaded patch inside stays object.
     inner = cv2.erode(r, _disc(2)) != 0
     band = (cv2.dilate(r, np.ones((3, 3), np.uint8)) != 0) & ~inner
-    mask = inner | (band & (score > 0.5 * level))
+    mask = inner | (band & (score > half))
     return mask if mask.any() else region

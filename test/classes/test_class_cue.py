@@ -11,11 +11,12 @@ from hypothesis import strategies as st
 from fd_active_recog.active.cue import Hypothesis, View
 from fd_active_recog.active.engine import Engine, EpisodeParams
 from fd_active_recog.active.nbv import Reachability, camera_pose
-from fd_active_recog.classes.cue import ClassCue, body_in_camera, class_posterior, image_silhouette
+from fd_active_recog.classes.cue import ClassCue, body_in_world, class_posterior, image_silhouette
 from fd_active_recog.errors import FdError
 from fd_active_recog.geometry.camera import intrinsics_for_fov
 from fd_active_recog.geometry.frames import make_transform
 from fd_active_recog.objects.silhouette_mesh import SilhouetteMesh
+from fd_active_recog.silhouette.contour import SegmentationParams
 
 CAMERA = intrinsics_for_fov(640, 480, 60.0)
 REACH = Reachability(elevation_min_deg=-15.0, elevation_max_deg=35.0, distance=4.0)
@@ -41,8 +42,8 @@ def box_vertices(size=(0.5, 0.3, 1.7)) -> tuple[np.ndarray, np.ndarray]:
 @given(st.floats(0, 2 * np.pi), st.floats(-0.25, 0.6), st.floats(-np.pi, np.pi),
        st.floats(-0.4, 0.4), st.floats(-0.3, 0.3))
 def test_a_fit_direction_and_the_silhouette_place_the_body(azimuth, elevation, yaw, dx, dy):
-    """Seen from the fit's direction, the body's pose in the camera is the one that made the view:
-    the orientation within a degree, the centre within the weak-perspective depth error."""
+    """Seen from the fit's direction, the upright body's pose in the world is the one that made the
+    view: the orientation within a degree, the centre within the weak-perspective depth error."""
     v, f = box_vertices()
     body = SilhouetteMesh.of(v, f, closed=True)
     R = rot_z(yaw)
@@ -55,17 +56,18 @@ def test_a_fit_direction_and_the_silhouette_place_the_body(azimuth, elevation, y
     mask = body.render(T_cam_body, CAMERA).full()
     d_body = R.T @ (T_world_cam[:3, 3] - centre)
     d_body /= np.linalg.norm(d_body)
-    T = body_in_camera(mask, CAMERA, v, d_body)
-    # Taking the view as upright towards the body turns it by less than the body's angle off the
-    # optical axis (a roll about the ray to the body; none for a body on the axis).
-    off_axis = np.degrees(np.arccos(T_cam_body[2, 3] / np.linalg.norm(T_cam_body[:3, 3])))
-    assert angle_deg(T[:3, :3], T_cam_body[:3, :3]) < 0.5 + off_axis
-    depth = T_cam_body[2, 3]
-    assert abs(T[2, 3] - depth) < 0.1 * depth
-    assert np.linalg.norm(T[:2, 3] / T[2, 3] - T_cam_body[:2, 3] / depth) < 0.02
-    known = body_in_camera(mask, CAMERA, v, d_body, distance=float(np.linalg.norm(T_cam_body[:3, 3])))
+    T = body_in_world(mask, CAMERA, T_world_cam, v, d_body)
+    # Upright, turned by the fit's azimuth: the orientation is the scene's but for the small error
+    # of the centre's direction (the box centre is not quite the centre's image).
+    assert angle_deg(T[:3, :3], R) < 1.0 and np.allclose(T[:3, :3] @ [0, 0, 1], [0, 0, 1])
+    cam = T_world_cam[:3, 3]
+    true_range, got_range = np.linalg.norm(centre - cam), np.linalg.norm(T[:3, 3] - cam)
+    assert abs(got_range - true_range) < 0.1 * true_range
+    ray_true, ray_got = (centre - cam) / true_range, (T[:3, 3] - cam) / got_range
+    assert np.degrees(np.arccos(np.clip(ray_true @ ray_got, -1, 1))) < 1.2  # the box centre, as below
+    known = body_in_world(mask, CAMERA, T_world_cam, v, d_body, distance=float(true_range))
     # The box centre of a perspective silhouette is not quite the centre's image: 2 % of the range.
-    assert np.linalg.norm(known[:3, 3] - T_cam_body[:3, 3]) < 0.02 * np.linalg.norm(T_cam_body[:3, 3])
+    assert np.linalg.norm(known[:3, 3] - centre) < 0.02 * true_range
 
 
 def test_an_image_silhouette_has_its_edge_at_half_contrast():
@@ -75,6 +77,10 @@ def test_an_image_silhouette_has_its_edge_at_half_contrast():
     two_level = np.where(mask, 40, 220).astype(np.uint8)
     got, flags = image_silhouette(two_level)
     assert np.array_equal(got != 0, mask) and not flags["no_object"]
+    # A grey method scores the background at its grey level, not 0: halfway is between the two.
+    grey = np.where(mask, 200, 100).astype(np.uint8)
+    got, _ = image_silhouette(grey, SegmentationParams(method="otsu"))
+    assert np.array_equal(got != 0, mask)
     # An anti-aliased edge (the image at 4x, area-averaged down): the area within a pixel's rim.
     big = body.render(np.linalg.inv(camera_pose(np.zeros(3), np.array([0.6, -0.7, 0.4]), 3.0)),
                       intrinsics_for_fov(2560, 1920, 60.0)).full()
@@ -149,7 +155,7 @@ def test_an_engine_episode_on_class_hypotheses_plans_views_and_answers_a_class(c
         requested = engine.next_view()
     result = engine.result()
     assert result.object in GALLERY and 2 <= result.views <= 3 and result.stop_reason is not None
-    assert result.to_json()["steps"][1]["plan"] is not None or result.steps[0].plan is not None
+    assert result.steps[0].plan is not None and result.steps[0].next_view is not None
 
 
 def test_views_without_a_body_are_no_evidence(cue):

@@ -44,7 +44,8 @@ def test_without_a_database_an_episode_is_over_class_hypotheses(ros, tmp_path, c
               "-p", "reachability.elevation_max_deg:=30.0")
     ok, doc = ros.trigger(timeout=180)
     assert doc.get("error") is None, ros.logs()
-    assert doc["object"] in GALLERY and doc["class"] == doc["object"], doc
+    # The small model's phenotypes are far apart: two views of the heavy, short body say so.
+    assert doc["object"] == doc["class"] == "heavy_short", doc
     assert len(doc["views"]) == 2  # min_views: the first view's answer is checked from a second one
     assert abs(sum(c["posterior"] for c in doc["classes"]) - 1) < 1e-5
     assert set(doc["class_pose"]) == {"motion", "phase"} and doc["class_shape"] is not None
