@@ -19,8 +19,10 @@ A hypothesis' cost on a view is its negative log likelihood in the recognizer's 
 -log P_S(class) of that view's shape forest plus the chamfer cost of the silhouette the class's
 mesh, posed by the hypothesis' latent, shows from that view's camera direction in the body's
 frame, over 2 sigma_fit^2, less the view's best fitted cost (a constant per view, so that the
-tracker's per-view cap bounds the excess misfit only). On the view that proposed it, a
-hypothesis' cost is therefore the recognizer's own -log posterior up to that constant. The pair
+tracker's per-view cap bounds the excess misfit only). On the view that proposed it, the
+chamfer cost is the fit's (the body's upright pose there differs from the fit by the fit's
+elevation), so a hypothesis' cost there is the recognizer's own -log posterior up to that
+constant. The pair
 energy of a direction is the symmetric chamfer cost between the two hypotheses' predicted
 silhouettes there, in the same units, less a dead zone that renders two degrees apart already
 show.
@@ -65,7 +67,7 @@ class ClassCandidate:
     object_index: int
     object: str
     T_cam_obj: np.ndarray  # the body's centred frame in the camera
-    latent: dict  # motion, phase
+    latent: dict  # motion, phase, and proposed_by: the proposing view's evidence token
 
 
 @dataclass
@@ -76,6 +78,8 @@ class ClassEvidence:
     shape_probabilities: np.ndarray  # (classes,)
     T_world_cam: np.ndarray
     floor: float  # the view's best fitted chamfer cost
+    fitted: dict[int, float] = field(default_factory=dict)  # class -> its fitted chamfer cost on this view
+    token: int = -1  # marks the candidates this view proposed (their latent's "proposed_by")
 
 
 @dataclass
@@ -151,6 +155,7 @@ class ClassCue(Cue):
         self._family = family
         self._silhouettes: MeshSilhouettes | None = None
         self._predicted: dict[tuple, tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]] = {}
+        self._views = 0  # views proposed so far (their evidence's tokens)
 
     def catalogue(self) -> ClassCatalogue:
         """The engine's catalogue of this cue's gallery."""
@@ -185,7 +190,9 @@ class ClassCue(Cue):
         floor = min((f.cost for f in result.fits), default=0.0)
         query = result.query or QuerySilhouette(align_silhouette(m, self.model.size) >= ALIGNED_THRESHOLD)
         T_world_cam = np.asarray(view.T_world_cam, float)
-        evidence = ClassEvidence(query, result.shape_probabilities, T_world_cam, floor)
+        self._views += 1
+        evidence = ClassEvidence(query, result.shape_probabilities, T_world_cam, floor,
+                                 {f.class_index: f.cost for f in result.fits}, self._views)
         candidates = []
         if result.best is not None:
             T_cam_world = invert_transform(T_world_cam)
@@ -194,7 +201,8 @@ class ClassCue(Cue):
                 motion, phase, direction = hypothesis_view(self.model, result.best, result.fit, result.fits, k)
                 body = self.silhouettes.posed(self.shapes[k], motion, phase)
                 T = T_cam_world @ body_in_world(m, view.camera, T_world_cam, body.vertices, direction, view.distance)
-                candidates.append(ClassCandidate(k, c["class"], T, {"motion": motion, "phase": float(phase)}))
+                candidates.append(ClassCandidate(k, c["class"], T, {"motion": motion, "phase": float(phase),
+                                                                   "proposed_by": evidence.token}))
             self._trim()
         return Proposal(candidates, evidence, {**flags, **result.flags}, m.astype(np.uint8))
 
@@ -231,13 +239,19 @@ class ClassCue(Cue):
             self._predicted.clear()
 
     def score(self, hypotheses: Sequence[Hypothesis], evidence: ClassEvidence) -> np.ndarray:
-        """-log P_S + (OCM(predicted, query) - floor)^+ / (2 sigma^2) for each hypothesis."""
+        """-log P_S + (OCM - floor)^+ / (2 sigma^2) for each hypothesis: OCM of its prediction, or its
+        fit on the view that proposed it."""
         cam = evidence.T_world_cam[:3, 3]
         out = np.empty(len(hypotheses))
         for i, h in enumerate(hypotheses):
-            u = cam - h.centre_world
-            s, _ = self.predicted(h, u / np.linalg.norm(u))
-            ocm = evidence.query.cost(s) if s.any() else 1.0
+            fitted = evidence.fitted.get(h.object_index)
+            if fitted is not None and h.latent and h.latent.get("proposed_by") == evidence.token:
+                # The view that proposed it fitted its pose and camera there: its cost is the fit's.
+                ocm = fitted
+            else:
+                u = cam - h.centre_world
+                s, _ = self.predicted(h, u / np.linalg.norm(u))
+                ocm = evidence.query.cost(s) if s.any() else 1.0
             p = max(float(evidence.shape_probabilities[h.object_index]), MIN_SHAPE_PROBABILITY)
             out[i] = -np.log(p) + max(ocm - evidence.floor, 0.0) / (2.0 * self.sigma**2)
         self._trim()

@@ -486,7 +486,8 @@ class RecognizerNode(Node):
             recognizer = engine.cues[0].recognizer
             shape = None if best is None else dict(recognizer.gallery[best.object_index].shape)
             return {"class": None if best is None else best.object, "classes": class_posterior(hyps),
-                    "class_shape": shape, "class_pose": None if best is None else best.latent}
+                    "class_shape": shape,
+                    "class_pose": None if best is None else {k: best.latent[k] for k in ("motion", "phase")}}
         try:
             recognizer = self._class_recognizer()
             masks = [proposal.mask for _, proposal in engine.seen if proposal.mask is not None]
