@@ -38,12 +38,11 @@ import numpy as np
 from ..active.cue import Cue, Hypothesis, Proposal, View
 from ..errors import FdError, ImageError
 from ..geometry.camera import CameraIntrinsics
-from ..geometry.frames import invert_transform, look_at_rotation, make_transform
+from ..geometry.frames import invert_transform, look_at_rotation, make_transform, rot_z
 from ..geometry.viewsphere import ViewSphere, view_sphere_for_count
 from ..silhouette.contour import SegmentationParams, extract_contour, half_contrast_region
 from .chamfer import OrientedDistanceTransform, edge_orientations, oriented_chamfer
-from .features import align_silhouette
-from .fitting import ALIGNED_THRESHOLD, MeshSilhouettes, QuerySilhouette, unit_phase
+from .fitting import MeshSilhouettes, QuerySilhouette, unit_phase
 from .recognizer import ClassRecognizer, hypothesis_view
 from .training import RENDER, RENDER_DISTANCE_RADII
 
@@ -133,8 +132,7 @@ def body_in_world(mask: np.ndarray, camera: CameraIntrinsics, T_world_cam: np.nd
     # The prior's bodies stand upright: the camera's elevation is the arm's, only the azimuth is the fit's.
     u = T[:3, 3] - centre
     yaw = np.arctan2(u[1], u[0]) - np.arctan2(direction[1], direction[0])
-    c, s = np.cos(yaw), np.sin(yaw)
-    return make_transform(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]), centre)
+    return make_transform(rot_z(yaw), centre)
 
 
 class ClassCue(Cue):
@@ -188,10 +186,9 @@ class ClassCue(Cue):
             return Proposal([], None, {**flags, "no_object": empty, "touches_border": not empty}, None)
         m = np.asarray(mask) != 0
         floor = min((f.cost for f in result.fits), default=0.0)
-        query = result.query or QuerySilhouette(align_silhouette(m, self.model.size) >= ALIGNED_THRESHOLD)
         T_world_cam = np.asarray(view.T_world_cam, float)
         self._views += 1
-        evidence = ClassEvidence(query, result.shape_probabilities, T_world_cam, floor,
+        evidence = ClassEvidence(result.query, result.shape_probabilities, T_world_cam, floor,
                                  {f.class_index: f.cost for f in result.fits}, self._views)
         candidates = []
         if result.best is not None:
@@ -233,7 +230,7 @@ class ClassCue(Cue):
     def _trim(self) -> None:
         # Both caches grow with the episode's hypotheses and directions; bounded (some 5 kB a
         # prediction, 1.2 MB a posed body), refilled on demand.
-        if self._silhouettes is not None and len(self._silhouettes._posed) > MAX_POSED_BODIES:
+        if self._silhouettes is not None and len(self._silhouettes) > MAX_POSED_BODIES:
             self._silhouettes.clear()
         if len(self._predicted) > MAX_PREDICTIONS:
             self._predicted.clear()

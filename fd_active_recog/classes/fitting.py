@@ -136,6 +136,10 @@ class MeshSilhouettes:
         """Forget the posed meshes (one query's)."""
         self._posed.clear()
 
+    def __len__(self) -> int:
+        """Posed meshes held."""
+        return len(self._posed)
+
     def posed(self, shape: dict, motion: str, phase: float) -> SilhouetteMesh:
         """The body of a shape in a pose, ready for renders."""
         phase = unit_phase(phase)

@@ -14,17 +14,12 @@ from fd_active_recog.active.nbv import Reachability, camera_pose
 from fd_active_recog.classes.cue import ClassCue, body_in_world, class_posterior, image_silhouette
 from fd_active_recog.errors import FdError
 from fd_active_recog.geometry.camera import intrinsics_for_fov
-from fd_active_recog.geometry.frames import make_transform
+from fd_active_recog.geometry.frames import make_transform, rot_z
 from fd_active_recog.objects.silhouette_mesh import SilhouetteMesh
 from fd_active_recog.silhouette.contour import SegmentationParams
 
 CAMERA = intrinsics_for_fov(640, 480, 60.0)
 REACH = Reachability(elevation_min_deg=-15.0, elevation_max_deg=35.0, distance=4.0)
-
-
-def rot_z(yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def angle_deg(A: np.ndarray, B: np.ndarray) -> float:
