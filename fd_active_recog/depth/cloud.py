@@ -21,7 +21,16 @@ from scipy.spatial import cKDTree
 
 from ..errors import ImageError
 from ..geometry.camera import CameraIntrinsics
-from .neighbour_kernel import grid_suits, neighbourhood_covariances, radius_neighbours
+from .neighbour_kernel import (
+    MAX_CELLS_PER_POINT,
+    MAX_DENSE_VOXELS,
+    grid_suits,
+    knn_mean_distances,
+    neighbourhood_covariances,
+    radius_neighbours,
+    smallest_eigenpairs,
+    voxel_centroids,
+)
 
 
 @dataclass(frozen=True)
@@ -131,6 +140,9 @@ def voxel_downsample(points: np.ndarray, leaf: float) -> np.ndarray:
     """Centroid of the points in each occupied voxel of side `leaf` (pcl::VoxelGrid)."""
     if len(points) == 0:
         return points.reshape(0, 3)
+    centroids, done = voxel_centroids(np.ascontiguousarray(points, np.float64), float(leaf), MAX_DENSE_VOXELS)
+    if done:
+        return centroids
     cells = np.floor(points / leaf).astype(np.int64)
     cells -= cells.min(axis=0)
     span = cells.max(axis=0) + 1
@@ -145,9 +157,26 @@ def remove_outliers(points: np.ndarray, neighbours: int, std_mul: float) -> np.n
     (pcl::StatisticalOutlierRemoval)."""
     if len(points) <= neighbours:
         return points
-    dist, _ = cKDTree(points).query(points, neighbours + 1)
-    mean = dist[:, 1:].mean(axis=1)
+    if np.isfinite(points).all():
+        pts = np.ascontiguousarray(points, np.float64)
+        mean = knn_mean_distances(pts, int(neighbours), _knn_cell(pts, int(neighbours)))
+    else:
+        dist, _ = cKDTree(points).query(points, neighbours + 1)
+        mean = dist[:, 1:].mean(axis=1)
     return points[mean <= mean.mean() + std_mul * mean.std()]
+
+
+def _knn_cell(points: np.ndarray, k: int) -> float:
+    """A grid cell a little wider than the k-th neighbour is far on a surface through the points
+    (any positive cell gives exact answers; this one mostly searches 27 cells a point, and was
+    the fastest of 0.5-3 times that distance on a view's 700 points)."""
+    extent = np.sort(points.max(axis=0) - points.min(axis=0))
+    area = extent[2] * extent[1]
+    cell = 1.5 * float(np.sqrt(area * k / (np.pi * len(points)))) if area > 0 else float(extent[2]) * k / len(points)
+    cell = max(cell, 1e-9 * max(float(extent[2]), 1.0))
+    while np.prod(np.floor(extent / cell) + 1) > MAX_CELLS_PER_POINT * len(points) + 4096:
+        cell *= 2.0
+    return cell
 
 
 def estimate_normals(
@@ -161,10 +190,8 @@ def estimate_normals(
     nb = neighbourhoods or Neighbourhoods.of(points, radius, tree, by_distance=False)
     n = nb.counts.astype(float)
     cov = neighbourhood_covariances(np.ascontiguousarray(points, np.float64), nb.start, nb.index)
-    evals, evecs = np.linalg.eigh(cov)
-    normals = evecs[:, :, 0]
-    total = evals.sum(axis=1)
-    curvature = np.divide(evals[:, 0], total, out=np.zeros(len(points)), where=total > 0)
+    normals, smallest, total = smallest_eigenpairs(cov)
+    curvature = np.divide(smallest, total, out=np.zeros(len(points)), where=total > 0)
     flip = np.einsum("ij,ij->i", viewpoint - points, normals) < 0
     normals[flip] *= -1.0
     few = n < 3

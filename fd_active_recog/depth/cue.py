@@ -205,7 +205,7 @@ class DepthCue(Cue):
         t = c_obs[None, :] - np.einsum("rij,j->ri", R_cands, m_vis)  # (rolls, 3) centres
         q = np.einsum("rji,rnj->rni", R_cands, pts[None, :, :] - t[:, None, :])  # into the model frame
         limit = 4 * evidence.cloud.leaf
-        d, j = samples.tree.query(q.reshape(-1, 3), distance_upper_bound=limit)
+        d, j = samples.nearest(q.reshape(-1, 3), limit)
         d, j = d.reshape(len(R_cands), -1), j.reshape(len(R_cands), -1)
         ok = np.isfinite(d)
         jj = np.where(ok, j, 0)

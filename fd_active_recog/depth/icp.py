@@ -13,10 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 import trimesh
-from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from ..geometry.frames import invert_transform, make_transform
+from .neighbour_kernel import MAX_CELLS_PER_POINT, nearest_within, point_to_plane_system, sample_grid
 
 
 @dataclass(frozen=True)
@@ -27,58 +27,88 @@ class IcpParams:
     max_pair_distance: float = 0.01  # metres
     model_points: int = 6000
     tolerance: float = 1e-6  # stop when the update moves less than this (metres or radians)
+    # Stop when an update lowers the mean squared residual by less than this fraction (PCL's
+    # fitness epsilon, relative): on a cylinder or a sphere the free spin keeps the update from
+    # ever reaching `tolerance`, and a third of the views ran all 30 iterations for nothing.
+    fitness_tolerance: float = 1e-3
 
 
 @dataclass(frozen=True)
 class SurfaceSamples:
-    """Points and unit normals spread evenly over a mesh (the ICP target), with their KD-tree."""
+    """Points and unit normals spread evenly over a mesh (the ICP target), on a search grid."""
 
     points: np.ndarray
     normals: np.ndarray
-    tree: cKDTree
+    cell: float  # side of the grid's cells, metres
+    grid: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # neighbour_kernel.sample_grid
 
     @classmethod
     def of(cls, vertices: np.ndarray, faces: np.ndarray, count: int, seed: int = 0) -> SurfaceSamples:
         """`count` area-uniform samples of the mesh (deterministic for a seed)."""
         mesh = trimesh.Trimesh(vertices, faces, process=False)
         points, face = trimesh.sample.sample_surface(mesh, count, seed=seed)
-        return cls(np.asarray(points), np.asarray(mesh.face_normals[face]), cKDTree(points))
+        return cls.from_points(np.asarray(points), np.asarray(mesh.face_normals[face]), float(mesh.area))
+
+    @classmethod
+    def from_points(cls, points: np.ndarray, normals: np.ndarray, area: float) -> SurfaceSamples:
+        """Samples of a surface of `area` square metres; the grid's cells are about 1.5 sample
+        spacings wide, so that a query near the surface finds its nearest in the 27 cells
+        around it."""
+        points = np.ascontiguousarray(points, np.float64)
+        extent = points.max(axis=0) - points.min(axis=0) if len(points) else np.zeros(3)
+        cell = 1.5 * float(np.sqrt(area / max(len(points), 1))) if area > 0 else 0.0
+        cell = max(cell, 1e-6 * max(float(extent.max()), 1e-3))
+        while np.prod(np.floor(extent / cell) + 1) > MAX_CELLS_PER_POINT * len(points) + 4096:
+            cell *= 2.0
+        return cls(points, np.ascontiguousarray(normals, np.float64), cell, sample_grid(points, cell))
+
+    def nearest(self, queries: np.ndarray, bound: float) -> tuple[np.ndarray, np.ndarray]:
+        """(distance, index) of each query's nearest sample closer than `bound`; (inf, len(points))
+        where none is (cKDTree.query's convention)."""
+        q = np.ascontiguousarray(queries, np.float64).reshape(-1, 3)
+        return nearest_within(self.points, *self.grid, self.cell, q, float(bound))
 
 
 def point_to_plane_rms(samples: SurfaceSamples, observed_obj: np.ndarray,
                        max_pair_distance: float) -> tuple[float, int]:
     """RMS point-to-plane distance of observed points (model frame) within the pairing distance, and their count."""
-    d, j = samples.tree.query(observed_obj, distance_upper_bound=max_pair_distance)
-    ok = np.isfinite(d)
-    if not ok.any():
+    _, _, pairs, ss = point_to_plane_system(samples.points, samples.normals, *samples.grid, samples.cell,
+                                            np.ascontiguousarray(observed_obj, np.float64), float(max_pair_distance))
+    if pairs == 0:
         return float("inf"), 0
-    r = np.einsum("ij,ij->i", observed_obj[ok] - samples.points[j[ok]], samples.normals[j[ok]])
-    return float(np.sqrt(np.mean(r * r))), int(ok.sum())
+    return float(np.sqrt(ss / pairs)), int(pairs)
 
 
 def icp_point_to_plane(samples: SurfaceSamples, observed_world: np.ndarray, T_world_model: np.ndarray,
                        params: IcpParams = IcpParams()) -> tuple[np.ndarray, float, float]:
     """(refined T_world_model, RMS before, RMS after) of point-to-plane ICP; RMS in metres."""
-    T = np.asarray(T_world_model, float).copy()
-    before = point_to_plane_rms(samples, _to_model(T, observed_world), params.max_pair_distance)[0]
-    for _ in range(params.iterations):
-        q = _to_model(T, observed_world)
-        d, j = samples.tree.query(q, distance_upper_bound=params.max_pair_distance)
-        ok = np.isfinite(d)
-        if ok.sum() < 6:
+    T0 = np.asarray(T_world_model, float)
+    T, mse_prev, pairs_prev, before, x = T0.copy(), np.inf, -1, None, None
+    for k in range(params.iterations + 1):
+        # The system at the current pose also gives its residual: one search per iteration.
+        AtA, Atb, pairs, ss = point_to_plane_system(samples.points, samples.normals, *samples.grid, samples.cell,
+                                                    np.ascontiguousarray(_to_model(T, observed_world)),
+                                                    float(params.max_pair_distance))
+        mse = ss / pairs if pairs else np.inf
+        if before is None:
+            before = float(np.sqrt(mse))
+        # Settled: the last update moved almost nothing, or changed the residual of the same
+        # pairs by a negligible fraction (a pair entering or leaving the bound changes the
+        # residual for another reason, and does not count).
+        settled = x is not None and (np.linalg.norm(x) < params.tolerance or (
+            pairs == pairs_prev and abs(mse_prev - mse) < params.fitness_tolerance * mse_prev))
+        if pairs < 6 or k == params.iterations or settled:
             break
-        q, m, n = q[ok], samples.points[j[ok]], samples.normals[j[ok]]
-        A = np.hstack([np.cross(q, n), n])  # d(residual)/d(omega, t) of q -> q + omega x q + t
-        b = -np.einsum("ij,ij->i", q - m, n)
-        x, *_ = np.linalg.lstsq(A, b, rcond=None)
+        # The normal equations of the pairs' rows (q x n, n); lstsq gives the least-norm update
+        # where the pairs leave a motion free (a plane's slide and spin).
+        x, *_ = np.linalg.lstsq(AtA, Atb, rcond=None)
         delta = make_transform(Rotation.from_rotvec(x[:3]).as_matrix(), x[3:])
         # The update moves the observed points in the model frame: T^-1 <- delta T^-1.
+        mse_prev, pairs_prev = mse, pairs
         T = T @ invert_transform(delta)
-        if np.linalg.norm(x) < params.tolerance:
-            break
-    after = point_to_plane_rms(samples, _to_model(T, observed_world), params.max_pair_distance)[0]
+    after = float(np.sqrt(mse))
     if not after <= before:
-        return np.asarray(T_world_model, float), before, before
+        return T0.copy(), before, before
     return T, before, after
 
 

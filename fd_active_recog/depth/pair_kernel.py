@@ -56,3 +56,39 @@ def pair_features_kernel(p1: np.ndarray, n1: np.ndarray, p2: np.ndarray, n2: np.
         out[k, 2] = f3
         out[k, 3] = f4
         ok[k] = True
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def vfh_counts(points: np.ndarray, normals: np.ndarray, centroid: np.ndarray, centroid_normal: np.ndarray,
+               view_direction: np.ndarray, size_mode: int, counts: np.ndarray) -> None:
+    """Bin counts (308,) of VFH about a centroid, in one pass over the points (vfh.vfh_histogram
+    scales them): the pair features of the centroid against each point binned as PCL bins
+    them (f1, f2 and f3 all with the angle formula), the distance f4 by size_mode (0: none,
+    1: rint(100 f4), 2: floor(45 f4 / the largest distance to the centroid)), and the cosine
+    between each normal and the unit view direction in 128 bins."""
+    n = points.shape[0]
+    p1 = np.empty((1, 3))
+    n1 = np.empty((1, 3))
+    for k in range(3):
+        p1[0, k] = centroid[k]
+        n1[0, k] = centroid_normal[k]
+    f = np.empty((1, 4))
+    ok = np.empty(1, np.bool_)
+    scale = 0.0
+    if size_mode == 2:
+        for i in range(n):
+            d0, d1, d2 = points[i, 0] - centroid[0], points[i, 1] - centroid[1], points[i, 2] - centroid[2]
+            scale = max(scale, np.sqrt(d0 * d0 + d1 * d1 + d2 * d2))
+    two_pi = 2 * np.pi
+    for i in range(n):
+        pair_features_kernel(p1, n1, points[i:i + 1], normals[i:i + 1], f, ok)
+        if ok[0]:
+            for part in range(3):
+                b = np.floor(45 * ((f[0, part] + np.pi) / two_pi))
+                counts[part * 45 + int(min(max(b, 0.0), 44.0))] += 1
+            if size_mode != 0:
+                raw = np.floor(45 * (f[0, 3] / scale)) if size_mode == 2 else np.rint(f[0, 3] * 100)
+                counts[135 + int(min(max(raw, 0.0), 44.0))] += 1
+        alpha = (normals[i, 0] * view_direction[0] + normals[i, 1] * view_direction[1]
+                 + normals[i, 2] * view_direction[2] + 1.0) * 0.5
+        counts[180 + int(min(max(np.floor(alpha * 128), 0.0), 127.0))] += 1

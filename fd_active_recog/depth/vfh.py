@@ -16,11 +16,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import sparse
-from scipy.sparse.csgraph import connected_components
 
 from .cloud import Neighbourhoods, estimate_normals
-from .pfh import angle_bin, pair_features
+from .neighbour_kernel import smooth_components
+from .pair_kernel import vfh_counts
 
 VFH_BINS = 308
 _FEATURE_BINS = 45
@@ -57,30 +56,19 @@ def vfh_histogram(
     n = len(points)
     c = points.mean(axis=0) if centroid is None else np.asarray(centroid, float)
     cn = normals.mean(axis=0) if centroid_normal is None else np.asarray(centroid_normal, float)
-    f, ok = pair_features(c[None], cn[None], points, normals)  # the centroid against every point
-    f = f[ok]
-    hist = np.zeros(VFH_BINS)
-    incr = 100.0 / (n - 1) if normalize_bins else 1.0
-    for part in range(3):
-        hist[part * _FEATURE_BINS:(part + 1) * _FEATURE_BINS] = incr * np.bincount(
-            angle_bin(f[:, part], _FEATURE_BINS), minlength=_FEATURE_BINS)
-    if size_component:
-        if normalize_distances:
-            scale = float(np.max(np.linalg.norm(points - c, axis=1)))
-            raw = np.floor(_FEATURE_BINS * (f[:, 3] / scale))
-        else:
-            raw = np.rint(f[:, 3] * 100)
-        bins = np.clip(raw, 0, _FEATURE_BINS - 1).astype(np.int64)
-        hist[3 * _FEATURE_BINS:4 * _FEATURE_BINS] = incr * np.bincount(bins, minlength=_FEATURE_BINS)
     d = np.asarray(viewpoint, float) - c
     # PCL normalises viewpoint - centroid as a 4-vector; its own centroid (compute3DCentroid)
     # carries w = 1, a given one w = 0, so with its own the cosine comes out shrunk by
     # |d| / sqrt(|d|^2 + 1). Kept, for bin-for-bin agreement.
     d /= np.sqrt(d @ d + (1.0 if centroid is None else 0.0))
-    alpha = (normals @ d + 1.0) * 0.5
-    bins = np.clip(np.floor(alpha * _VIEWPOINT_BINS), 0, _VIEWPOINT_BINS - 1).astype(np.int64)
-    vp_incr = 100.0 / n if normalize_bins else 1.0
-    hist[4 * _FEATURE_BINS:] = vp_incr * np.bincount(bins, minlength=_VIEWPOINT_BINS)
+    counts = np.zeros(VFH_BINS, np.int64)
+    size_mode = (2 if normalize_distances else 1) if size_component else 0
+    vfh_counts(np.ascontiguousarray(points, np.float64), np.ascontiguousarray(normals, np.float64),
+               np.ascontiguousarray(c), np.ascontiguousarray(cn, np.float64), d, size_mode, counts)
+    hist = counts.astype(np.float64)
+    # Scaled after counting, as PCL's increments of 100 / (n - 1) and 100 / n come out.
+    hist[:4 * _FEATURE_BINS] *= 100.0 / (n - 1) if normalize_bins else 1.0
+    hist[4 * _FEATURE_BINS:] *= 100.0 / n if normalize_bins else 1.0
     return hist
 
 
@@ -97,17 +85,12 @@ def smooth_regions(points: np.ndarray, curvature: np.ndarray, params: CvfhParams
     # PCL's defaults search both at three leaves: one neighbourhood serves both then.
     same = params.radius_normals == params.cluster_tolerance
     normals, _ = estimate_normals(smooth, params.radius_normals, viewpoint, neighbourhoods=nb if same else None)
-    a, b = nb.owner, nb.index
-    with np.errstate(invalid="ignore"):
-        close = np.arccos(np.einsum("ij,ij->i", normals[a], normals[b])) < params.eps_angle
-    edge = close & (a != b)
-    graph = sparse.csr_matrix((np.ones(int(edge.sum())), (a[edge], b[edge])), shape=(len(smooth),) * 2)
-    _, labels = connected_components(graph, directed=False)
+    labels = smooth_components(normals, nb.start, nb.index, float(params.eps_angle))
     order = np.argsort(labels, kind="stable")  # each region's points in index order
     sizes = np.bincount(labels)
     starts = np.concatenate([[0], np.cumsum(sizes)])
+    # Components are numbered by their first point, so the regions come out in that order.
     regions = [order[starts[k]:starts[k + 1]] for k in np.nonzero(sizes >= params.min_points)[0]]
-    regions.sort(key=lambda r: int(r[0]))
     return np.column_stack([smooth, normals]), regions
 
 
