@@ -56,9 +56,17 @@ class OrientedCloud:
     curvature: np.ndarray  # (N,)
     leaf: float  # voxel leaf the cloud was reduced with, metres (radii scale with it)
     viewpoint: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    # The radius neighbourhoods the normals came from (in search order), kept for the
+    # descriptors that search at the same radius (CVFH's regions at PCL's defaults).
+    neighbourhoods: Neighbourhoods | None = None
+    neighbourhood_radius: float = 0.0
 
     def __len__(self) -> int:
         return len(self.points)
+
+    def neighbourhoods_at(self, radius: float) -> Neighbourhoods | None:
+        """The kept neighbourhoods if they are those of `radius`, else None."""
+        return self.neighbourhoods if self.neighbourhoods is not None and radius == self.neighbourhood_radius else None
 
 
 @dataclass(frozen=True)
@@ -101,6 +109,19 @@ class Neighbourhoods:
     def owner(self) -> np.ndarray:
         """The point each entry belongs to."""
         return np.repeat(np.arange(len(self.start) - 1), self.counts)
+
+    def subset(self, keep: np.ndarray) -> Neighbourhoods:
+        """The neighbourhoods of the kept points among themselves, renumbered: a radius search on
+        the subset finds exactly these (in the same order within each point's list)."""
+        keep = np.asarray(keep, bool)
+        if keep.all():
+            return self
+        renumber = np.cumsum(keep) - 1
+        owner = self.owner
+        entry = keep[owner] & keep[self.index]
+        counts = np.bincount(renumber[owner[entry]], minlength=int(keep.sum()))
+        return Neighbourhoods(np.concatenate([[0], np.cumsum(counts)]), renumber[self.index[entry]],
+                              self.sq_distance[entry])
 
 
 def back_project(depth: np.ndarray, camera: CameraIntrinsics, mask: np.ndarray | None = None,
@@ -212,11 +233,14 @@ def oriented_cloud(points: np.ndarray, settings: CloudSettings = CloudSettings()
         raise ImageError(f"the depth view has {len(points)} valid object points, fewer than {settings.min_points}")
     leaf = max(cloud_diameter(points) / settings.voxel_divisions, settings.min_leaf)
     reduced = remove_outliers(voxel_downsample(points, leaf), settings.outlier_neighbours, settings.outlier_std)
-    normals, curvature = estimate_normals(reduced, settings.normal_radius * leaf)
+    radius = settings.normal_radius * leaf
+    nb = Neighbourhoods.of(reduced, radius, by_distance=False)
+    normals, curvature = estimate_normals(reduced, radius, neighbourhoods=nb)
     ok = np.isfinite(normals).all(axis=1)
     if ok.sum() < settings.min_points:
         raise ImageError(f"the depth view has {int(ok.sum())} points with a normal, fewer than {settings.min_points}")
-    return OrientedCloud(reduced[ok], normals[ok], curvature[ok], leaf)
+    return OrientedCloud(reduced[ok], normals[ok], curvature[ok], leaf, neighbourhoods=nb.subset(ok),
+                         neighbourhood_radius=radius)
 
 
 def cloud_from_depth(

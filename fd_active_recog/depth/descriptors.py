@@ -66,7 +66,8 @@ def describe(cloud: OrientedCloud, descriptor: Descriptor | str, params: Describ
     if descriptor is Descriptor.VFH:
         return vfh_histogram(P, N, viewpoint=vp)[None]
     if descriptor is Descriptor.CVFH:
-        return cvfh_histograms(P, N, cloud.curvature, params.cvfh)
+        return cvfh_histograms(P, N, cloud.curvature, params.cvfh,
+                               cloud.neighbourhoods_at(params.cvfh.cluster_tolerance))
     if descriptor is Descriptor.SHOT:
         from .shot import shot_histograms
 

@@ -73,15 +73,19 @@ def vfh_histogram(
 
 
 def smooth_regions(points: np.ndarray, curvature: np.ndarray, params: CvfhParams,
-                   viewpoint: np.ndarray = np.zeros(3)) -> tuple[np.ndarray, list[np.ndarray]]:  # noqa: B008
+                   viewpoint: np.ndarray = np.zeros(3),  # noqa: B008 - read-only default
+                   neighbourhoods: Neighbourhoods | None = None) -> tuple[np.ndarray, list[np.ndarray]]:
     """CVFH's smooth points with their re-estimated normals, and its regions (index arrays into
     them, ordered by their first point): the connected parts of the graph joining neighbours
     within the tolerance whose normals differ by less than eps_angle, which is what PCL's
     seeded region growing (extractEuclideanClustersSmooth) finds."""
-    smooth = points[curvature <= params.curvature]
+    keep = curvature <= params.curvature
+    smooth = points[keep]
     if len(smooth) < params.min_points:
         return smooth, []
-    nb = Neighbourhoods.of(smooth, params.cluster_tolerance, by_distance=False)
+    # The cloud's own neighbourhoods at the tolerance, when given, restricted to the smooth points.
+    nb = (neighbourhoods.subset(keep) if neighbourhoods is not None
+          else Neighbourhoods.of(smooth, params.cluster_tolerance, by_distance=False))
     # PCL's defaults search both at three leaves: one neighbourhood serves both then.
     same = params.radius_normals == params.cluster_tolerance
     normals, _ = estimate_normals(smooth, params.radius_normals, viewpoint, neighbourhoods=nb if same else None)
@@ -95,13 +99,14 @@ def smooth_regions(points: np.ndarray, curvature: np.ndarray, params: CvfhParams
 
 
 def cvfh_histograms(points: np.ndarray, normals: np.ndarray, curvature: np.ndarray,
-                    params: CvfhParams) -> np.ndarray:
+                    params: CvfhParams, neighbourhoods: Neighbourhoods | None = None) -> np.ndarray:
     """CVFH (R, 308): one VFH of the whole cloud about each smooth region (pcl::CVFHEstimation);
     one VFH about the cloud's centroid when no region is large enough. As in PCL 1.13, the
     viewpoint is the sensor at the origin of the cloud's frame (PCL's setViewPoint does not
-    reach the inner VFH), so clouds must be in the camera frame."""
+    reach the inner VFH), so clouds must be in the camera frame. `neighbourhoods`, when given,
+    are the points' radius neighbourhoods at the cluster tolerance (saves a search)."""
     origin = np.zeros(3)
-    smooth, regions = smooth_regions(points, curvature, params, origin)
+    smooth, regions = smooth_regions(points, curvature, params, origin, neighbourhoods)
     common = dict(viewpoint=origin, normalize_bins=False, size_component=True, normalize_distances=True)
     if not regions:
         return vfh_histogram(points, normals, centroid=points.mean(axis=0), **common)[None]

@@ -10,7 +10,14 @@ from scipy import sparse
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from fd_active_recog.depth.cloud import estimate_normals, remove_outliers, voxel_downsample
+from fd_active_recog.depth.cloud import (
+    Neighbourhoods,
+    OrientedCloud,
+    estimate_normals,
+    remove_outliers,
+    voxel_downsample,
+)
+from fd_active_recog.depth.descriptors import describe
 from fd_active_recog.depth.icp import SurfaceSamples
 from fd_active_recog.depth.neighbour_kernel import (
     knn_mean_distances,
@@ -22,6 +29,7 @@ from fd_active_recog.depth.neighbour_kernel import (
 )
 from fd_active_recog.depth.pfh import angle_bin, pair_features
 from fd_active_recog.depth.vfh import vfh_histogram
+from fd_active_recog.depth.views import DepthSettings
 
 seeds = st.integers(0, 2**32 - 1)
 
@@ -174,3 +182,24 @@ def test_vfh_counts_are_the_numpy_binning(seed, n, own_centroid, normalize_dista
         expected[:180] *= 100.0 / (n - 1)
         expected[180:] *= 100.0 / n
     assert np.allclose(got, expected, rtol=1e-12)
+
+
+@given(seeds, st.integers(1, 300), st.floats(0.05, 0.6))
+@settings(max_examples=30, deadline=None)
+def test_a_subset_of_neighbourhoods_is_the_search_on_the_subset(seed, n, radius):
+    rng = np.random.default_rng(seed)
+    points = rng.uniform(0, 1, (n, 3))
+    keep = rng.random(n) < 0.6
+    sub = Neighbourhoods.of(points, radius, by_distance=False).subset(keep)
+    fresh = Neighbourhoods.of(points[keep], radius, by_distance=False)
+    assert np.array_equal(sub.counts, fresh.counts)
+    for i in range(int(keep.sum())):
+        found = sub.index[sub.start[i]:sub.start[i + 1]]
+        assert sorted(found) == sorted(fresh.index[fresh.start[i]:fresh.start[i + 1]])
+
+
+def test_cvfh_with_the_clouds_own_neighbourhoods_is_cvfh_without(box_cloud):
+    params = DepthSettings().describe_params(box_cloud)
+    assert box_cloud.neighbourhoods_at(params.cvfh.cluster_tolerance) is not None
+    bare = OrientedCloud(box_cloud.points, box_cloud.normals, box_cloud.curvature, box_cloud.leaf)
+    assert np.allclose(describe(box_cloud, "cvfh", params), describe(bare, "cvfh", params), atol=1e-9)
