@@ -10,7 +10,7 @@ Prints, in one run:
 3. descriptor time against the number of points (300-1100 and 5000), ours and PCL's;
 4. matching time of one view against the model database.
 
-    .venv/bin/python bench/depth_descriptors.py [--model-views 42] [--test-views 42] [--quick]
+    .venv/bin/python bench/depth_descriptors.py [--model-views 42] [--test-views 42] [--quick] [--descriptors D ...]
 """
 
 from __future__ import annotations
@@ -119,7 +119,10 @@ def main() -> None:
     ap.add_argument("--noise", type=float, default=0.001, help="depth noise sigma, metres")
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--quick", action="store_true", help="12 model and 12 test views, 3 agreement views")
+    ap.add_argument("--descriptors", nargs="+", default=DESCRIPTORS, choices=DESCRIPTORS,
+                    help="only these descriptors (all by default)")
     args = ap.parse_args()
+    descriptors = args.descriptors
     if args.quick:
         args.model_views = args.test_views = 12
     try:
@@ -150,7 +153,7 @@ def main() -> None:
         print("| descriptor | correlation median | p10 | rows | ours ms | PCL ms | ratio |")
         print("|---|---|---|---|---|---|---|")
         picks = test_clouds[:: max(1, len(test_clouds) // (3 if args.quick else 10))]
-        for d in DESCRIPTORS:
+        for d in descriptors:
             corr, ours_ms, pcl_ms = [], [], []
             for c in picks:
                 params = DescribeParams.for_cloud(c, feature_leaves)
@@ -183,7 +186,7 @@ def main() -> None:
     print("\n## Accuracy (%), class distance (5) with the symmetric distance (6)")
     print("| descriptor | distance | model-vs-model | model-vs-test | PCL model-vs-test |")
     print("|---|---|---|---|---|")
-    for d in DESCRIPTORS:
+    for d in descriptors:
         ms = [signatures(c, d, feature_leaves) for c in model_clouds]
         ts = [signatures(c, d, feature_leaves) for c in test_clouds]
         if pcl_describe is not None:
@@ -197,8 +200,8 @@ def main() -> None:
 
     # 3. Descriptor time against points.
     print("\n## Descriptor time (ms) against points (sphere and cube views, voxel leaf chosen for the count)")
-    print("| points | " + " | ".join(f"{d} ours | {d} PCL" for d in DESCRIPTORS) + " |")
-    print("|---|" + "---|---|" * len(DESCRIPTORS))
+    print("| points | " + " | ".join(f"{d} ours | {d} PCL" for d in descriptors) + " |")
+    print("|---|" + "---|---|" * len(descriptors))
     for target in (300, 500, 700, 900, 1100, 5000):
         pts = view_points(models[4], np.array([0.3, 0.4, 0.87]), 0.5)
         lo, hi = 1e-4, 0.1
@@ -215,7 +218,7 @@ def main() -> None:
 
         c = OrientedCloud(reduced[ok], normals[ok], curv[ok], leaf)
         cells = []
-        for d in DESCRIPTORS:
+        for d in descriptors:
             if d == "pfh" and target > 1100:
                 cells += ["-", "-"]
                 continue
@@ -232,7 +235,7 @@ def main() -> None:
 
     # 4. Matching time.
     print("\n## Matching one view against the model database (ms, ours; symmetric distance, class distance (5))")
-    for d in DESCRIPTORS:
+    for d in descriptors:
         ms = [signatures(c, d, feature_leaves) for c in model_clouds]
         M = np.concatenate(ms)
         rows = np.concatenate([np.full(len(s), i) for i, s in enumerate(ms)])
