@@ -15,23 +15,18 @@ import numpy as np
 
 
 @numba.njit(cache=True, nogil=True)
-def radius_neighbours(points: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(start, index, sq_distance): every point's neighbours within `radius` (inclusive: squared
-    distance <= radius^2), itself included, as CSR grouped by point (each group in grid order).
-    Finite points and a positive radius only (ValueError otherwise): cells are indexed unchecked."""
+def _grid(points: np.ndarray, side: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(lo, dims, cell, order, cell_start) of a uniform grid of cells of `side` over finite
+    points (n > 0): each point's cell, and the points of cell c as
+    order[cell_start[c]:cell_start[c + 1]], in index order."""
     n = points.shape[0]
-    if not (radius > 0 and np.isfinite(radius)) or not np.isfinite(points).all():
-        raise ValueError("radius_neighbours needs finite points and a positive, finite radius")
-    start = np.zeros(n + 1, np.int64)
-    if n == 0:
-        return start, np.zeros(0, np.int64), np.zeros(0)
     lo = np.empty(3)
     for k in range(3):
         lo[k] = points[:, k].min()
     cell = np.empty((n, 3), np.int64)
     for i in range(n):
         for k in range(3):
-            cell[i, k] = int((points[i, k] - lo[k]) / radius)
+            cell[i, k] = int((points[i, k] - lo[k]) / side)
     dims = np.empty(3, np.int64)
     for k in range(3):
         dims[k] = cell[:, k].max() + 1
@@ -43,6 +38,21 @@ def radius_neighbours(points: np.ndarray, radius: float) -> tuple[np.ndarray, np
         cell_start[key[i] + 1] += 1
     for c in range(n_cells):
         cell_start[c + 1] += cell_start[c]
+    return lo, dims, cell, order, cell_start
+
+
+@numba.njit(cache=True, nogil=True)
+def radius_neighbours(points: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(start, index, sq_distance): every point's neighbours within `radius` (inclusive: squared
+    distance <= radius^2), itself included, as CSR grouped by point (each group in grid order).
+    Finite points and a positive radius only (ValueError otherwise): cells are indexed unchecked."""
+    n = points.shape[0]
+    if not (radius > 0 and np.isfinite(radius)) or not np.isfinite(points).all():
+        raise ValueError("radius_neighbours needs finite points and a positive, finite radius")
+    start = np.zeros(n + 1, np.int64)
+    if n == 0:
+        return start, np.zeros(0, np.int64), np.zeros(0)
+    _, dims, cell, order, cell_start = _grid(points, radius)
     r2 = radius * radius
     # Two passes over the 27 cells around each point: count, then fill.
     for p in range(2):
@@ -175,23 +185,7 @@ def knn_mean_distances(points: np.ndarray, k: int, cell: float) -> np.ndarray:
     less the point itself), exact for any positive `cell`: the search grows ring by ring of
     cells until the k-th distance is inside the rings searched. Needs more than k finite points."""
     n = points.shape[0]
-    lo = np.empty(3)
-    dims = np.empty(3, np.int64)
-    cl = np.empty((n, 3), np.int64)
-    for a in range(3):
-        lo[a] = points[:, a].min()
-    for i in range(n):
-        for a in range(3):
-            cl[i, a] = int((points[i, a] - lo[a]) / cell)
-    for a in range(3):
-        dims[a] = cl[:, a].max() + 1
-    key = (cl[:, 0] * dims[1] + cl[:, 1]) * dims[2] + cl[:, 2]
-    order = np.argsort(key, kind="mergesort")
-    cell_start = np.zeros(dims[0] * dims[1] * dims[2] + 1, np.int64)
-    for i in range(n):
-        cell_start[key[i] + 1] += 1
-    for c in range(cell_start.shape[0] - 1):
-        cell_start[c + 1] += cell_start[c]
+    _, dims, cl, order, cell_start = _grid(points, cell)
     widest = max(dims[0], max(dims[1], dims[2]))
     best = np.empty(k)  # the k smallest squared distances so far, ascending
     out = np.empty(n)
@@ -346,24 +340,7 @@ def smooth_components(normals: np.ndarray, start: np.ndarray, index: np.ndarray,
 def sample_grid(points: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(lo, dims, order, cell_start) of a uniform grid of side `cell` over finite points: the
     points of cell c are order[cell_start[c]:cell_start[c + 1]], in index order."""
-    n = points.shape[0]
-    lo = np.empty(3)
-    dims = np.empty(3, np.int64)
-    cl = np.empty((n, 3), np.int64)
-    for a in range(3):
-        lo[a] = points[:, a].min()
-    for i in range(n):
-        for a in range(3):
-            cl[i, a] = int((points[i, a] - lo[a]) / cell)
-    for a in range(3):
-        dims[a] = cl[:, a].max() + 1
-    key = (cl[:, 0] * dims[1] + cl[:, 1]) * dims[2] + cl[:, 2]
-    order = np.argsort(key, kind="mergesort")
-    cell_start = np.zeros(dims[0] * dims[1] * dims[2] + 1, np.int64)
-    for i in range(n):
-        cell_start[key[i] + 1] += 1
-    for c in range(cell_start.shape[0] - 1):
-        cell_start[c + 1] += cell_start[c]
+    lo, dims, _, order, cell_start = _grid(points, cell)
     return lo, dims, order, cell_start
 
 
