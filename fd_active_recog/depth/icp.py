@@ -51,12 +51,12 @@ class SurfaceSamples:
 
     @classmethod
     def from_points(cls, points: np.ndarray, normals: np.ndarray, area: float) -> SurfaceSamples:
-        """Samples of a surface of `area` square metres; the grid's cells are about 1.5 sample
+        """Samples of a surface of `area` square metres; the grid's cells are about two sample
         spacings wide, so that a query near the surface finds its nearest in the 27 cells
-        around it."""
+        around it (1-4 spacings measured: 1.5-3 the fastest, within 10 %)."""
         points = np.ascontiguousarray(points, np.float64)
         extent = points.max(axis=0) - points.min(axis=0) if len(points) else np.zeros(3)
-        cell = 1.5 * float(np.sqrt(area / max(len(points), 1))) if area > 0 else 0.0
+        cell = 2.0 * float(np.sqrt(area / max(len(points), 1))) if area > 0 else 0.0
         cell = max(cell, 1e-6 * max(float(extent.max()), 1e-3))
         while np.prod(np.floor(extent / cell) + 1) > MAX_CELLS_PER_POINT * len(points) + 4096:
             cell *= 2.0

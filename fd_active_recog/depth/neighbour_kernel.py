@@ -353,10 +353,25 @@ def _nearest(points, lo, dims, order, cell_start, cell, q0, q1, q2, bound2):
     best, arg = bound2, -1
     r_max = int(np.sqrt(bound2) / cell) + 1
     for r in range(r_max + 1):
+        # A cell (or a slab of them) whose box is no nearer than the best so far is skipped.
         for a in range(max(c0 - r, 0), min(c0 + r + 1, dims[0])):
+            x0 = lo[0] + a * cell
+            ex = max(x0 - q0, q0 - x0 - cell, 0.0)
+            ex2 = ex * ex
+            if ex2 >= best:
+                continue
             for b in range(max(c1 - r, 0), min(c1 + r + 1, dims[1])):
+                y0 = lo[1] + b * cell
+                ey = max(y0 - q1, q1 - y0 - cell, 0.0)
+                exy2 = ex2 + ey * ey
+                if exy2 >= best:
+                    continue
                 for c in range(max(c2 - r, 0), min(c2 + r + 1, dims[2])):
                     if max(abs(a - c0), max(abs(b - c1), abs(c - c2))) != r:
+                        continue
+                    z0 = lo[2] + c * cell
+                    ez = max(z0 - q2, q2 - z0 - cell, 0.0)
+                    if exy2 + ez * ez >= best:
                         continue
                     kc = (a * dims[1] + b) * dims[2] + c
                     for s in range(cell_start[kc], cell_start[kc + 1]):
