@@ -27,9 +27,10 @@ class IcpParams:
     max_pair_distance: float = 0.01  # metres
     model_points: int = 6000
     tolerance: float = 1e-6  # stop when the update moves less than this (metres or radians)
-    # Stop when an update lowers the mean squared residual by less than this fraction (PCL's
-    # fitness epsilon, relative): on a cylinder or a sphere the free spin keeps the update from
-    # ever reaching `tolerance`, and a third of the views ran all 30 iterations for nothing.
+    # Stop when an update changes the mean squared residual of the same pairs by less than this
+    # fraction (PCL's fitness epsilon, relative): on a cylinder or a sphere the free spin keeps
+    # the update from ever reaching `tolerance`; 44 hard-set views took a mean of 15 iterations
+    # without this stop, 7 with it.
     fitness_tolerance: float = 1e-3
 
 
