@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import trimesh
+from scipy.ndimage import distance_transform_cdt
 from scipy.spatial.transform import Rotation
 
 from ..geometry.frames import invert_transform, make_transform
@@ -41,7 +42,9 @@ class SurfaceSamples:
     points: np.ndarray
     normals: np.ndarray
     cell: float  # side of the grid's cells, metres
-    grid: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # neighbour_kernel.sample_grid
+    # neighbour_kernel.sample_grid's (lo, dims, order, cell_start), then each cell's chessboard
+    # distance to the nearest occupied cell.
+    grid: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
     @classmethod
     def of(cls, vertices: np.ndarray, faces: np.ndarray, count: int, seed: int = 0) -> SurfaceSamples:
@@ -61,7 +64,11 @@ class SurfaceSamples:
         cell = max(cell, 1e-6 * max(float(extent.max()), 1e-3))
         while np.prod(np.floor(extent / cell) + 1) > MAX_CELLS_PER_POINT * len(points) + 4096:
             cell *= 2.0
-        return cls(points, np.ascontiguousarray(normals, np.float64), cell, sample_grid(points, cell))
+        lo, dims, order, cell_start = sample_grid(points, cell)
+        empty = np.diff(cell_start).reshape(tuple(dims)) == 0
+        rings = distance_transform_cdt(empty, metric="chessboard") if empty.any() else np.zeros(empty.shape)
+        return cls(points, np.ascontiguousarray(normals, np.float64), cell,
+                   (lo, dims, order, cell_start, np.ascontiguousarray(rings, np.int64).ravel()))
 
     def nearest(self, queries: np.ndarray, bound: float) -> tuple[np.ndarray, np.ndarray]:
         """(distance, index) of each query's nearest sample closer than `bound`; (inf, len(points))

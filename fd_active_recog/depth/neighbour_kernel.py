@@ -345,14 +345,22 @@ def sample_grid(points: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray
 
 
 @numba.njit(cache=True, nogil=True)
-def _nearest(points, lo, dims, order, cell_start, cell, q0, q1, q2, bound2):
-    """(squared distance, index) of the nearest grid point closer than sqrt(bound2), or (inf, -1)."""
+def _nearest(points, lo, dims, order, cell_start, empty_rings, cell, q0, q1, q2, bound2):
+    """(squared distance, index) of the nearest grid point closer than sqrt(bound2), or (inf, -1).
+    empty_rings[c]: the chessboard distance, in cells, from cell c to the nearest occupied one."""
     c0 = int(np.floor((q0 - lo[0]) / cell))
     c1 = int(np.floor((q1 - lo[1]) / cell))
     c2 = int(np.floor((q2 - lo[2]) / cell))
     best, arg = bound2, -1
     r_max = int(np.sqrt(bound2) / cell) + 1
-    for r in range(r_max + 1):
+    r_min = 0
+    if 0 <= c0 < dims[0] and 0 <= c1 < dims[1] and 0 <= c2 < dims[2]:
+        # The rings nearer than the nearest occupied cell hold nothing, and every point lies
+        # more than (k - 1) cells away: a query in empty space is answered at once.
+        r_min = empty_rings[(c0 * dims[1] + c1) * dims[2] + c2]
+        if (r_min - 1) * cell >= np.sqrt(bound2):
+            return np.inf, -1
+    for r in range(r_min, r_max + 1):
         # A cell (or a slab of them) whose box is no nearer than the best so far is skipped.
         for a in range(max(c0 - r, 0), min(c0 + r + 1, dims[0])):
             x0 = lo[0] + a * cell
@@ -390,14 +398,16 @@ def _nearest(points, lo, dims, order, cell_start, cell, q0, q1, q2, bound2):
 
 @numba.njit(cache=True, nogil=True)
 def nearest_within(points: np.ndarray, lo: np.ndarray, dims: np.ndarray, order: np.ndarray, cell_start: np.ndarray,
-                   cell: float, queries: np.ndarray, bound: float) -> tuple[np.ndarray, np.ndarray]:
+                   empty_rings: np.ndarray, cell: float, queries: np.ndarray,
+                   bound: float) -> tuple[np.ndarray, np.ndarray]:
     """(distance, index) of each query's nearest grid point closer than `bound`; (inf, len(points))
     where there is none, as cKDTree.query with distance_upper_bound answers."""
     m = queries.shape[0]
     dist = np.empty(m)
     index = np.empty(m, np.int64)
     for i in range(m):
-        d2, j = _nearest(points, lo, dims, order, cell_start, cell, queries[i, 0], queries[i, 1], queries[i, 2],
+        d2, j = _nearest(points, lo, dims, order, cell_start, empty_rings, cell, queries[i, 0], queries[i, 1],
+                         queries[i, 2],
                          bound * bound)
         if j < 0:
             dist[i], index[i] = np.inf, points.shape[0]
@@ -408,8 +418,8 @@ def nearest_within(points: np.ndarray, lo: np.ndarray, dims: np.ndarray, order: 
 
 @numba.njit(cache=True, nogil=True)
 def point_to_plane_system(points: np.ndarray, normals: np.ndarray, lo: np.ndarray, dims: np.ndarray,
-                          order: np.ndarray, cell_start: np.ndarray, cell: float, queries: np.ndarray,
-                          bound: float) -> tuple[np.ndarray, np.ndarray, int, float]:
+                          order: np.ndarray, cell_start: np.ndarray, empty_rings: np.ndarray, cell: float,
+                          queries: np.ndarray, bound: float) -> tuple[np.ndarray, np.ndarray, int, float]:
     """(A^T A (6, 6), A^T b (6,), pairs, sum of squared residuals) of the linearised point-to-plane
     problem of queries (model frame) paired with their nearest samples closer than `bound`:
     rows (q x n, n) and right-hand sides -(q - m) . n, for the update q -> q + omega x q + t."""
@@ -420,7 +430,7 @@ def point_to_plane_system(points: np.ndarray, normals: np.ndarray, lo: np.ndarra
     ss = 0.0
     for i in range(queries.shape[0]):
         q0, q1, q2 = queries[i, 0], queries[i, 1], queries[i, 2]
-        _, j = _nearest(points, lo, dims, order, cell_start, cell, q0, q1, q2, bound * bound)
+        _, j = _nearest(points, lo, dims, order, cell_start, empty_rings, cell, q0, q1, q2, bound * bound)
         if j < 0:
             continue
         n0, n1, n2 = normals[j, 0], normals[j, 1], normals[j, 2]
