@@ -34,6 +34,10 @@ ENERGY_COMPONENTS = 16
 ENERGY_DEAD_ZONE = 6.0  # sigmas (2, 4, 6 measured: docs/benchmarks.md)
 ROLLS = 24  # in-plane rotations tried for a depth-only candidate (CVFH does not see the roll)
 ROLL_POINTS = 64  # cloud points the roll search uses
+# The roll search fits on every 4th ICP sample: a point-to-plane residual hardly depends on the
+# samples' spacing within the surface, and wrong rolls, whose points lie up to four leaves off
+# it, search a ring of cells a quarter as full.
+ROLL_SAMPLE_STRIDE = 4
 
 
 @dataclass(frozen=True)
@@ -112,6 +116,7 @@ class DepthCue(Cue):
         self.energy_sigma = self._sigma(lambda a, b: np.linalg.norm(a - b, axis=-1), self.energy_coords)
         self.models = list(models) if models is not None else [None] * len(db.object_names)
         self._samples: dict[int, SurfaceSamples] = {}
+        self._roll_samples: dict[int, SurfaceSamples] = {}
         self.R_dbcam_obj = np.transpose(db.view_rotations(), (0, 2, 1))
 
     def _sigma(self, dist, X: np.ndarray) -> float:
@@ -205,11 +210,14 @@ class DepthCue(Cue):
         t = c_obs[None, :] - np.einsum("rij,j->ri", R_cands, m_vis)  # (rolls, 3) centres
         q = np.einsum("rji,rnj->rni", R_cands, pts[None, :, :] - t[:, None, :])  # into the model frame
         limit = 4 * evidence.cloud.leaf
-        d, j = samples.nearest(q.reshape(-1, 3), limit)
+        if o not in self._roll_samples:
+            self._roll_samples[o] = samples.every(ROLL_SAMPLE_STRIDE)
+        coarse = self._roll_samples[o]
+        d, j = coarse.nearest(q.reshape(-1, 3), limit)
         d, j = d.reshape(len(R_cands), -1), j.reshape(len(R_cands), -1)
         ok = np.isfinite(d)
         jj = np.where(ok, j, 0)
-        r = np.einsum("rnk,rnk->rn", q - samples.points[jj], samples.normals[jj])
+        r = np.einsum("rnk,rnk->rn", q - coarse.points[jj], coarse.normals[jj])
         n_ok = ok.sum(axis=1)
         rms = np.sqrt(np.where(ok, r * r, 0.0).sum(axis=1) / np.maximum(n_ok, 1))
         rms[n_ok < 0.5 * pts.shape[0]] = np.inf

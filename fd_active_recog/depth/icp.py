@@ -41,6 +41,7 @@ class SurfaceSamples:
 
     points: np.ndarray
     normals: np.ndarray
+    area: float  # of the surface sampled, square metres
     cell: float  # side of the grid's cells, metres
     # neighbour_kernel.sample_grid's (lo, dims, order, cell_start), then each cell's chessboard
     # distance to the nearest occupied cell.
@@ -67,8 +68,13 @@ class SurfaceSamples:
         lo, dims, order, cell_start = sample_grid(points, cell)
         empty = np.diff(cell_start).reshape(tuple(dims)) == 0
         rings = distance_transform_cdt(empty, metric="chessboard") if empty.any() else np.zeros(empty.shape)
-        return cls(points, np.ascontiguousarray(normals, np.float64), cell,
+        return cls(points, np.ascontiguousarray(normals, np.float64), float(area), cell,
                    (lo, dims, order, cell_start, np.ascontiguousarray(rings, np.int64).ravel()))
+
+    def every(self, stride: int) -> SurfaceSamples:
+        """Every `stride`-th sample (still area-uniform: the samples come in random order), on a
+        grid of its own."""
+        return SurfaceSamples.from_points(self.points[::stride], self.normals[::stride], self.area)
 
     def nearest(self, queries: np.ndarray, bound: float) -> tuple[np.ndarray, np.ndarray]:
         """(distance, index) of each query's nearest sample closer than `bound`; (inf, len(points))
