@@ -112,7 +112,8 @@ class Neighbourhoods:
 
     def subset(self, keep: np.ndarray) -> Neighbourhoods:
         """The neighbourhoods of the kept points among themselves, renumbered: a radius search on
-        the subset finds exactly these (in the same order within each point's list)."""
+        the subset finds the same neighbours (each list keeps this one's order, which may differ
+        from the search's, so sums over them may differ in the last bits)."""
         keep = np.asarray(keep, bool)
         if keep.all():
             return self
@@ -161,7 +162,10 @@ def voxel_downsample(points: np.ndarray, leaf: float) -> np.ndarray:
     """Centroid of the points in each occupied voxel of side `leaf` (pcl::VoxelGrid)."""
     if len(points) == 0:
         return points.reshape(0, 3)
-    centroids, done = voxel_centroids(np.ascontiguousarray(points, np.float64), float(leaf), MAX_DENSE_VOXELS)
+    # Dense while the box's cells are not many more than the points (a cloud's 32 leaves across
+    # give at most 33^3); a sparse cloud in a huge box takes the sorting path below.
+    max_cells = min(MAX_DENSE_VOXELS, MAX_CELLS_PER_POINT * len(points) + 4096)
+    centroids, done = voxel_centroids(np.ascontiguousarray(points, np.float64), float(leaf), max_cells)
     if done:
         return centroids
     cells = np.floor(points / leaf).astype(np.int64)
@@ -176,7 +180,7 @@ def voxel_downsample(points: np.ndarray, leaf: float) -> np.ndarray:
 def remove_outliers(points: np.ndarray, neighbours: int, std_mul: float) -> np.ndarray:
     """Points whose mean distance to their k nearest is at most mean + std_mul * std
     (pcl::StatisticalOutlierRemoval)."""
-    if len(points) <= neighbours:
+    if len(points) <= neighbours or neighbours < 1:
         return points
     if np.isfinite(points).all():
         pts = np.ascontiguousarray(points, np.float64)

@@ -19,6 +19,8 @@ from scipy.spatial.transform import Rotation
 from ..geometry.frames import invert_transform, make_transform
 from .neighbour_kernel import MAX_CELLS_PER_POINT, nearest_within, point_to_plane_system, sample_grid
 
+NORMAL_EQUATIONS_RCOND = 1e-10
+
 
 @dataclass(frozen=True)
 class IcpParams:
@@ -28,8 +30,8 @@ class IcpParams:
     max_pair_distance: float = 0.01  # metres
     model_points: int = 6000
     tolerance: float = 1e-6  # stop when the update moves less than this (metres or radians)
-    # Stop when an update changes the mean squared residual of the same pairs by less than this
-    # fraction (PCL's fitness epsilon, relative): on a cylinder or a sphere the free spin keeps
+    # Stop when an update changes the mean squared residual, with as many pairs, by less than
+    # this fraction (PCL's fitness epsilon, relative): on a cylinder or a sphere the free spin keeps
     # the update from ever reaching `tolerance`; 44 hard-set views took a mean of 15 iterations
     # without this stop, 7 with it.
     fitness_tolerance: float = 1e-3
@@ -79,6 +81,8 @@ class SurfaceSamples:
     def nearest(self, queries: np.ndarray, bound: float) -> tuple[np.ndarray, np.ndarray]:
         """(distance, index) of each query's nearest sample closer than `bound`; (inf, len(points))
         where none is (cKDTree.query's convention)."""
+        if not (np.isfinite(bound) and bound > 0):
+            raise ValueError(f"the nearest-sample search needs a positive, finite bound, got {bound}")
         q = np.ascontiguousarray(queries, np.float64).reshape(-1, 3)
         return nearest_within(self.points, *self.grid, self.cell, q, float(bound))
 
@@ -106,16 +110,19 @@ def icp_point_to_plane(samples: SurfaceSamples, observed_world: np.ndarray, T_wo
         mse = ss / pairs if pairs else np.inf
         if before is None:
             before = float(np.sqrt(mse))
-        # Settled: the last update moved almost nothing, or changed the residual of the same
-        # pairs by a negligible fraction (a pair entering or leaving the bound changes the
-        # residual for another reason, and does not count).
+        # Settled: the last update moved almost nothing, or changed the residual by a negligible
+        # fraction with as many pairs as before (a pair entering or leaving the bound changes
+        # the residual for another reason, and does not count).
         settled = x is not None and (np.linalg.norm(x) < params.tolerance or (
             pairs == pairs_prev and abs(mse_prev - mse) < params.fitness_tolerance * mse_prev))
         if pairs < 6 or k == params.iterations or settled:
             break
-        # The normal equations of the pairs' rows (q x n, n); lstsq gives the least-norm update
-        # where the pairs leave a motion free (a plane's slide and spin).
-        x, *_ = np.linalg.lstsq(AtA, Atb, rcond=None)
+        # The normal equations of the pairs' rows (q x n, n), solved for the least-norm update
+        # where the pairs leave a motion free (a plane's slide and spin). Squaring the system
+        # squares its singular values: a free direction's rounding noise (~1e-15 of the largest)
+        # would pass lstsq's default cutoff and add millimetres of motion that changes no
+        # residual, so directions below 1e-10 of the largest (1e-5 of A's) count as free.
+        x, *_ = np.linalg.lstsq(AtA, Atb, rcond=NORMAL_EQUATIONS_RCOND)
         delta = make_transform(Rotation.from_rotvec(x[:3]).as_matrix(), x[3:])
         # The update moves the observed points in the model frame: T^-1 <- delta T^-1.
         mse_prev, pairs_prev = mse, pairs

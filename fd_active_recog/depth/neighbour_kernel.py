@@ -157,7 +157,7 @@ def voxel_centroids(points: np.ndarray, leaf: float, max_cells: int) -> tuple[np
     for k in range(3):
         lo[k] = cells[:, k].min()
         span[k] = cells[:, k].max() - lo[k] + 1
-    if span[0] * span[1] * span[2] > max_cells:
+    if float(span[0]) * float(span[1]) * float(span[2]) > max_cells:  # in float: no int64 wrap
         return np.zeros((0, 3)), False
     sums = np.zeros((span[0] * span[1] * span[2], 4))
     for i in range(n):

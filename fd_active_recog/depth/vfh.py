@@ -54,6 +54,8 @@ def vfh_histogram(
 ) -> np.ndarray:
     """VFH (308,) of a cloud about its centroid, or a given centroid and normal (pcl::VFHEstimation)."""
     n = len(points)
+    if not (np.isfinite(points).all() and np.isfinite(normals).all()):
+        raise ValueError("VFH needs finite points and normals")  # the kernel indexes its bins unchecked
     c = points.mean(axis=0) if centroid is None else np.asarray(centroid, float)
     cn = normals.mean(axis=0) if centroid_normal is None else np.asarray(centroid_normal, float)
     d = np.asarray(viewpoint, float) - c

@@ -4,6 +4,7 @@ normals against LAPACK's eigh, smooth regions against scipy's connected componen
 system against its rows built in numpy, VFH's counts against the numpy binning."""
 
 import numpy as np
+import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy import sparse
@@ -203,3 +204,23 @@ def test_cvfh_with_the_clouds_own_neighbourhoods_is_cvfh_without(box_cloud):
     assert box_cloud.neighbourhoods_at(params.cvfh.cluster_tolerance) is not None
     bare = OrientedCloud(box_cloud.points, box_cloud.normals, box_cloud.curvature, box_cloud.leaf)
     assert np.allclose(describe(box_cloud, "cvfh", params), describe(bare, "cvfh", params), atol=1e-9)
+
+
+def test_icp_on_a_plane_moves_only_along_its_normal():
+    """A flat patch leaves the slide and the spin free: the least-norm update moves the model
+    along the normal and nowhere else, instead of by the rounding noise of the free directions."""
+    from fd_active_recog.depth.icp import IcpParams, icp_point_to_plane
+
+    rng = np.random.default_rng(5)
+    xy = rng.uniform(-0.05, 0.05, (6000, 2))
+    tilt = np.array([0.3, -0.2, 1.0]) / np.linalg.norm([0.3, -0.2, 1.0])
+    e1 = np.cross(tilt, [1.0, 0.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(tilt, e1)
+    plane = xy[:, :1] * e1 + xy[:, 1:] * e2
+    samples = SurfaceSamples.from_points(plane, np.tile(tilt, (6000, 1)), area=0.01)
+    observed = plane[rng.choice(6000, 700, replace=False)] + 0.002 * tilt
+    T, before, after = icp_point_to_plane(samples, observed, np.eye(4), IcpParams())
+    assert before == pytest.approx(0.002, rel=1e-6) and after < 1e-9
+    assert np.allclose(T[:3, 3], 0.002 * tilt, atol=1e-7)
+    assert np.allclose(T[:3, :3], np.eye(3), atol=1e-7)
