@@ -22,10 +22,11 @@ from scipy.spatial import cKDTree
 from ..errors import ImageError
 from ..geometry.camera import CameraIntrinsics
 from .neighbour_kernel import (
-    MAX_CELLS_PER_POINT,
     MAX_DENSE_VOXELS,
+    coarsened_side,
     grid_suits,
     knn_mean_distances,
+    max_grid_cells,
     neighbourhood_covariances,
     radius_neighbours,
     smallest_eigenpairs,
@@ -164,7 +165,7 @@ def voxel_downsample(points: np.ndarray, leaf: float) -> np.ndarray:
         return points.reshape(0, 3)
     # Dense while the box's cells are not many more than the points (a cloud's 32 leaves across
     # give at most 33^3); a sparse cloud in a huge box takes the sorting path below.
-    max_cells = min(MAX_DENSE_VOXELS, MAX_CELLS_PER_POINT * len(points) + 4096)
+    max_cells = min(MAX_DENSE_VOXELS, max_grid_cells(len(points)))
     centroids, done = voxel_centroids(np.ascontiguousarray(points, np.float64), float(leaf), max_cells)
     if done:
         return centroids
@@ -198,10 +199,7 @@ def _knn_cell(points: np.ndarray, k: int) -> float:
     extent = np.sort(points.max(axis=0) - points.min(axis=0))
     area = extent[2] * extent[1]
     cell = 1.5 * float(np.sqrt(area * k / (np.pi * len(points)))) if area > 0 else float(extent[2]) * k / len(points)
-    cell = max(cell, 1e-9 * max(float(extent[2]), 1.0))
-    while np.prod(np.floor(extent / cell) + 1) > MAX_CELLS_PER_POINT * len(points) + 4096:
-        cell *= 2.0
-    return cell
+    return coarsened_side(extent, max(cell, 1e-9 * max(float(extent[2]), 1.0)), len(points))
 
 
 def estimate_normals(

@@ -17,7 +17,7 @@ from scipy.ndimage import distance_transform_cdt
 from scipy.spatial.transform import Rotation
 
 from ..geometry.frames import invert_transform, make_transform
-from .neighbour_kernel import MAX_CELLS_PER_POINT, nearest_within, point_to_plane_system, sample_grid
+from .neighbour_kernel import coarsened_side, nearest_within, point_to_plane_system, sample_grid
 
 NORMAL_EQUATIONS_RCOND = 1e-10
 
@@ -64,9 +64,7 @@ class SurfaceSamples:
         points = np.ascontiguousarray(points, np.float64)
         extent = points.max(axis=0) - points.min(axis=0) if len(points) else np.zeros(3)
         cell = 2.0 * float(np.sqrt(area / max(len(points), 1))) if area > 0 else 0.0
-        cell = max(cell, 1e-6 * max(float(extent.max()), 1e-3))
-        while np.prod(np.floor(extent / cell) + 1) > MAX_CELLS_PER_POINT * len(points) + 4096:
-            cell *= 2.0
+        cell = coarsened_side(extent, max(cell, 1e-6 * max(float(extent.max()), 1e-3)), len(points))
         lo, dims, order, cell_start = sample_grid(points, cell)
         empty = np.diff(cell_start).reshape(tuple(dims)) == 0
         rings = distance_transform_cdt(empty, metric="chessboard") if empty.any() else np.zeros(empty.shape)
@@ -86,15 +84,11 @@ class SurfaceSamples:
         q = np.ascontiguousarray(queries, np.float64).reshape(-1, 3)
         return nearest_within(self.points, *self.grid, self.cell, q, float(bound))
 
-
-def point_to_plane_rms(samples: SurfaceSamples, observed_obj: np.ndarray,
-                       max_pair_distance: float) -> tuple[float, int]:
-    """RMS point-to-plane distance of observed points (model frame) within the pairing distance, and their count."""
-    _, _, pairs, ss = point_to_plane_system(samples.points, samples.normals, *samples.grid, samples.cell,
-                                            np.ascontiguousarray(observed_obj, np.float64), float(max_pair_distance))
-    if pairs == 0:
-        return float("inf"), 0
-    return float(np.sqrt(ss / pairs)), int(pairs)
+    def point_to_plane(self, queries: np.ndarray, bound: float) -> tuple[np.ndarray, np.ndarray, int, float]:
+        """neighbour_kernel.point_to_plane_system of queries (model frame) against these samples:
+        (A^T A, A^T b, pairs, sum of squared residuals) of the pairs closer than `bound`."""
+        q = np.ascontiguousarray(queries, np.float64).reshape(-1, 3)
+        return point_to_plane_system(self.points, self.normals, *self.grid, self.cell, q, float(bound))
 
 
 def icp_point_to_plane(samples: SurfaceSamples, observed_world: np.ndarray, T_world_model: np.ndarray,
@@ -104,9 +98,7 @@ def icp_point_to_plane(samples: SurfaceSamples, observed_world: np.ndarray, T_wo
     T, mse_prev, pairs_prev, before, x = T0.copy(), np.inf, -1, None, None
     for k in range(params.iterations + 1):
         # The system at the current pose also gives its residual: one search per iteration.
-        AtA, Atb, pairs, ss = point_to_plane_system(samples.points, samples.normals, *samples.grid, samples.cell,
-                                                    np.ascontiguousarray(_to_model(T, observed_world)),
-                                                    float(params.max_pair_distance))
+        AtA, Atb, pairs, ss = samples.point_to_plane(_to_model(T, observed_world), params.max_pair_distance)
         mse = ss / pairs if pairs else np.inf
         if before is None:
             before = float(np.sqrt(mse))

@@ -124,13 +124,29 @@ def neighbourhood_covariances(points: np.ndarray, start: np.ndarray, index: np.n
 MAX_CELLS_PER_POINT = 64
 
 
+def max_grid_cells(n_points: int) -> int:
+    """The most cells a grid over n points may have (MAX_CELLS_PER_POINT each, plus 4,096)."""
+    return MAX_CELLS_PER_POINT * n_points + 4096
+
+
+def grid_cells(extent: np.ndarray, side: float) -> float:
+    """Cells of a grid of `side` over a box of `extent` (as a float: no integer overflow)."""
+    return float(np.prod(np.floor(np.asarray(extent, float) / side) + 1))
+
+
+def coarsened_side(extent: np.ndarray, side: float, n_points: int) -> float:
+    """`side`, doubled until a grid of it over the box stays within max_grid_cells."""
+    while grid_cells(extent, side) > max_grid_cells(n_points):
+        side *= 2.0
+    return side
+
+
 def grid_suits(points: np.ndarray, radius: float) -> bool:
     """True when `radius_neighbours` applies: a positive radius whose grid over the points' box
-    stays within MAX_CELLS_PER_POINT cells per point (radii of a few leaves always do)."""
+    stays within max_grid_cells (radii of a few leaves always do)."""
     if not (np.isfinite(radius) and radius > 0) or len(points) == 0 or not np.isfinite(points).all():
         return False
-    dims = np.floor((points.max(axis=0) - points.min(axis=0)) / radius) + 1
-    return float(np.prod(dims)) <= MAX_CELLS_PER_POINT * len(points) + 4096
+    return grid_cells(points.max(axis=0) - points.min(axis=0), radius) <= max_grid_cells(len(points))
 
 
 # -- voxel grid, k-nearest distances, normals and smooth regions ------------------------------
